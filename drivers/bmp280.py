@@ -1,0 +1,219 @@
+"""Bosch BMP280 barometric pressure and temperature sensor, over I2C or SPI.
+
+Datasheet: BST-BMP280-DS001 rev 1.23 ([BMP-DS pNN] below). Compensation uses the
+datasheet's integer formulas with arithmetic shifts (§3.11.3, p22): t_fine for the Bosch
+reference vector is 128422, not the 128423 the Bosch C API gets by replacing shifts with
+truncating divisions. Pressure uses the 64-bit integer formula (Q24.8 Pa).
+
+Reading is a forced-mode state machine by default: trigger, wait the datasheet maximum
+measurement time on the scheduler, check ``status.measuring``, burst-read 0xF7..0xFC.
+Normal mode (continuous cycling, ``mode = "normal"``) burst-reads at the poll rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from drivers.base import Driver, DriverError
+from hal.errors import WrongDeviceError
+from hal.regmap import Reg, RegisterMap, register_transport
+
+CHIP_ID = 0x58  # [BMP-DS p24]
+RESET_WORD = 0xB6  # [BMP-DS p24]
+OTHER_IDS = {0x55: "BMP180", 0x60: "BME280", 0x50: "BMP380"}  # [LNX-bmp280.h]
+
+# osrs field code for each oversampling multiplier [BMP-DS p25]
+OSRS_CODE = {0: 0b000, 1: 0b001, 2: 0b010, 4: 0b011, 8: 0b100, 16: 0b101}
+# IIR filter coefficient codes [BMP-DS p24]
+FILTER_CODE = {0: 0b000, 2: 0b001, 4: 0b010, 8: 0b011, 16: 0b100}
+# normal-mode standby t_sb codes in ms [BOSCH-bmp280 ODR table]
+T_SB_CODE = {0.5: 0, 62.5: 1, 125: 2, 250: 3, 500: 4, 1000: 5, 2000: 6, 4000: 7}
+MODE_SLEEP, MODE_FORCED, MODE_NORMAL = 0b00, 0b01, 0b11
+# pressure resolution per oversampling [BMP-DS p12], Pa
+P_RESOLUTION_PA = {1: 2.62, 2: 1.31, 4: 0.66, 8: 0.33, 16: 0.16}
+SKIPPED = 0x80000  # raw value of a skipped measurement [LNX-bmp280.h]
+
+REGS = (
+    *(Reg(f"calib{i:02d}", 0x88 + i, access="r") for i in range(24)),  # [BMP-DS p21]
+    Reg("id", 0xD0, access="r"),
+    Reg("reset", 0xE0, access="w", volatile=True),
+    Reg("status", 0xF3, access="r", volatile=True),
+    Reg("ctrl_meas", 0xF4),
+    Reg("config", 0xF5),
+    Reg("press_msb", 0xF7, access="r", volatile=True),
+    Reg("press_lsb", 0xF8, access="r", volatile=True),
+    Reg("press_xlsb", 0xF9, access="r", volatile=True),
+    Reg("temp_msb", 0xFA, access="r", volatile=True),
+    Reg("temp_lsb", 0xFB, access="r", volatile=True),
+    Reg("temp_xlsb", 0xFC, access="r", volatile=True),
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Calibration:
+    T1: int
+    T2: int
+    T3: int
+    P1: int
+    P2: int
+    P3: int
+    P4: int
+    P5: int
+    P6: int
+    P7: int
+    P8: int
+    P9: int
+
+    @staticmethod
+    def from_bytes(raw: bytes) -> Calibration:
+        """24 bytes from 0x88: T1 and P1 unsigned, the rest signed, little-endian [BMP-DS p21]."""
+        if len(raw) != 24:
+            raise ValueError("BMP280 calibration is 24 bytes")
+        words = [int.from_bytes(raw[i:i + 2], "little", signed=i not in (0, 6))
+                 for i in range(0, 24, 2)]
+        return Calibration(*words)
+
+
+def compensate_temperature(adc_T: int, c: Calibration) -> tuple[int, int]:
+    """Datasheet 32-bit integer formula [BMP-DS p22]. Returns (T in 0.01 degC, t_fine)."""
+    var1 = (((adc_T >> 3) - (c.T1 << 1)) * c.T2) >> 11
+    var2 = (((((adc_T >> 4) - c.T1) * ((adc_T >> 4) - c.T1)) >> 12) * c.T3) >> 14
+    t_fine = var1 + var2
+    return (t_fine * 5 + 128) >> 8, t_fine
+
+
+def _div_trunc(a: int, b: int) -> int:
+    q = abs(a) // abs(b)
+    return q if (a >= 0) == (b >= 0) else -q
+
+
+def compensate_pressure_q24_8(adc_P: int, t_fine: int, c: Calibration) -> int:
+    """Datasheet 64-bit integer formula [BMP-DS p22]: pressure in Pa as Q24.8 (Pa * 256)."""
+    v1 = t_fine - 128000
+    v2 = v1 * v1 * c.P6
+    v2 = v2 + ((v1 * c.P5) << 17)
+    v2 = v2 + (c.P4 << 35)
+    v1 = ((v1 * v1 * c.P3) >> 8) + ((v1 * c.P2) << 12)
+    v1 = (((1 << 47) + v1) * c.P1) >> 33
+    if v1 == 0:
+        return 0  # avoid division by zero (datasheet does the same)
+    p = 1048576 - adc_P
+    p = _div_trunc(((p << 31) - v2) * 3125, v1)
+    v1 = (c.P9 * (p >> 13) * (p >> 13)) >> 25
+    v2 = (c.P8 * p) >> 19
+    return ((p + v1 + v2) >> 8) + (c.P7 << 4)
+
+
+def measurement_time_max_ns(osrs_t: int, osrs_p: int) -> int:
+    """Bosch typical time (1 + 2*Nt + 0.5 + 2*Np ms) plus 15 % [BOSCH-bmp280.c]."""
+    typ_ms = 1.0 + 2.0 * osrs_t + ((2.0 * osrs_p + 0.5) if osrs_p else 0.0)
+    return int(typ_ms * 1.15 * 1e6)
+
+
+@dataclass(frozen=True, slots=True)
+class Bmp280Sample:
+    t_ns: int
+    pressure_pa: float
+    temperature_c: float
+
+
+class Bmp280(Driver):
+    compatible: ClassVar[tuple[str, ...]] = ("bosch,bmp280",)
+
+    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+        super().__init__(name, handle, params)
+        p = self.params
+        self.osrs_t = int(p.get("osrs_t", 1))
+        self.osrs_p = int(p.get("osrs_p", 4))
+        self.filter = int(p.get("filter", 0))
+        self.mode = str(p.get("mode", "forced"))
+        self.t_sb_ms = float(p.get("t_sb_ms", 62.5))
+        for field, table in (("osrs_t", OSRS_CODE), ("osrs_p", OSRS_CODE),
+                             ("filter", FILTER_CODE)):
+            if getattr(self, field) not in table:
+                raise DriverError(f"{name}: {field}={getattr(self, field)} not in {sorted(table)}")
+        if self.mode not in ("forced", "normal"):
+            raise DriverError(f"{name}: mode must be forced or normal")
+        if self.mode == "normal" and self.t_sb_ms not in T_SB_CODE:
+            raise DriverError(f"{name}: t_sb_ms={self.t_sb_ms} not in {sorted(T_SB_CODE)}")
+        self.regmap = RegisterMap(register_transport(handle), REGS, name=name)
+        self.calib: Calibration | None = None
+        self._ready_ns: int | None = None
+        self.not_ready_polls = 0
+
+    # identity and setup -------------------------------------------------------------------
+    def _probe(self) -> None:
+        chip = self.regmap.read("id")
+        if chip != CHIP_ID:
+            raise WrongDeviceError(self.name, "id", CHIP_ID, chip)
+        self.calib = Calibration.from_bytes(self.regmap.read_block("calib00", 24))
+        if self.calib.P1 == 0:
+            raise DriverError(f"{self.name}: calibration P1 is zero (NVM not loaded)")
+
+    def _ctrl_meas(self, mode: int) -> int:
+        return (OSRS_CODE[self.osrs_t] << 5) | (OSRS_CODE[self.osrs_p] << 2) | mode
+
+    def _config_word(self) -> int:
+        t_sb = T_SB_CODE.get(self.t_sb_ms, 0)
+        return (t_sb << 5) | (FILTER_CODE[self.filter] << 2)
+
+    def _configure(self) -> None:
+        # config is written while asleep: in normal mode a write may be ignored [BMP-DS p24]
+        self.regmap.write("ctrl_meas", self._ctrl_meas(MODE_SLEEP))
+        self.regmap.write("config", self._config_word())
+        if self.mode == "normal":
+            self.regmap.write("ctrl_meas", self._ctrl_meas(MODE_NORMAL))
+        self._ready_ns = None
+
+    def _config_ok(self) -> bool:
+        # forced mode returns the mode bits to sleep by itself; compare oversampling only
+        ctrl = self.regmap.read("ctrl_meas")
+        want = self._ctrl_meas(MODE_NORMAL if self.mode == "normal" else MODE_SLEEP)
+        mask = 0xFF if self.mode == "normal" else 0xFC
+        return (ctrl & mask) == (want & mask) and self.regmap.read("config") == self._config_word()
+
+    def soft_reset(self) -> None:
+        self.regmap.write("reset", RESET_WORD)
+        self.regmap.invalidate()
+
+    # measure / collect ----------------------------------------------------------------------
+    def _on_error(self) -> None:
+        self._ready_ns = None
+
+    def _step(self, t_ns: int) -> Bmp280Sample | None:
+        if self.mode == "forced":
+            if self._ready_ns is None:
+                self.regmap.write("ctrl_meas", self._ctrl_meas(MODE_FORCED))
+                self._ready_ns = t_ns + measurement_time_max_ns(self.osrs_t, self.osrs_p)
+                return None
+            if t_ns < self._ready_ns:
+                return None
+            if self.regmap.read("status") & 0x08:
+                self.not_ready_polls += 1  # slow conversion: try again next poll
+                return None
+            stamp = self._ready_ns
+            self._ready_ns = None
+        else:
+            stamp = t_ns
+        return self._collect(stamp)
+
+    def _collect(self, stamp_ns: int) -> Bmp280Sample | None:
+        raw = self.regmap.read_block("press_msb", 6)  # one burst keeps P and T consistent
+        adc_P = (raw[0] << 12) | (raw[1] << 4) | (raw[2] >> 4)
+        adc_T = (raw[3] << 12) | (raw[4] << 4) | (raw[5] >> 4)
+        if adc_T == SKIPPED or adc_P == SKIPPED:
+            raise DriverError(f"{self.name}: measurement skipped (raw 0x80000)")
+        assert self.calib is not None
+        t_centi, t_fine = compensate_temperature(adc_T, self.calib)
+        p_q = compensate_pressure_q24_8(adc_P, t_fine, self.calib)
+        if p_q <= 0:
+            raise DriverError(f"{self.name}: pressure compensation out of range")
+        return Bmp280Sample(t_ns=stamp_ns, pressure_pa=p_q / 256.0, temperature_c=t_centi / 100.0)
+
+    def resolution(self, quantity: str) -> float:
+        if quantity == "pressure_pa":
+            return P_RESOLUTION_PA[self.osrs_p] + 1 / 256
+        if quantity == "temperature_c":
+            return 0.01 + 0.005 / self.osrs_t
+        raise KeyError(quantity)

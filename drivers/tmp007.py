@@ -1,0 +1,259 @@
+"""TI TMP007 infrared thermopile sensor with integrated math engine, over I2C.
+
+Facts: ``reference/sensor_facts.md`` §3 ([SF §3.x] below), which collects the Linux driver
+``drivers/iio/temperature/tmp007.c`` [LNX-tmp007], the Adafruit and mbed headers
+[ADA-TMP007], [MBED-TMP007] and the datasheet SBOS685C [TMP007-DS].
+
+Wire format: 16-bit registers, MSB first; a read is pointer byte, repeated start, two bytes;
+a write is pointer byte then MSB, LSB [SF §3.1]. The register map is a ``RegisterMap`` with
+big-endian 2-byte registers over a ``PointerTransport`` (one pointer value per register).
+
+Probe: manufacturer ID (0x1E) must read 0x5449 and device ID (0x1F) 0x0078 [SF §3.1].
+
+Configure (what Linux does at probe, [LNX-tmp007]): conversion on (MOD), the conversion
+rate code CR from ``conversion_rate_hz`` (4, 2, 1, 0.5 or 0.25 conversions/s = 1..16
+averages, [SF §3.3]), transient correction (TC, param ``transient_correction``) and the
+INT/COMP bit set (param ``comparator_mode``; Linux sets it and calls it comparator mode),
+then the status mask/enable register gets the CRT and data-valid enables (Linux does the
+same; they route the flags to the ALERT pin).
+
+Reading is a non-blocking state machine: each poll reads the status register; a reading is
+ready when CRT (bit 14, conversion ready) is set AND nVF (bit 9) is clear. nVF set means the
+data are INVALID (the chip's polarity; Linux tests ``!(status & BIT(9))`` [SF §3.4]). Then
+TOBJ (0x03) and TDIE (0x01) are read: 14-bit two's complement in bits 15:2,
+value = (signed16 >> 2) * 0.03125 degC [SF §3.5].
+
+Assumptions (UNVERIFIED, configurable):
+
+* CRT is cleared when the status register is read (the model does that by default). So that
+  a chip whose CRT stays set does not yield the same conversion twice, the driver leaves
+  the status alone for ``min_gap_fraction`` (default 0.5) of the nominal conversion period
+  after each sample.
+* The nominal period is 1 / conversion rate (Linux table); the real conversion takes about
+  0.26 s per average [SF §3.3], a little longer, which the ready flag absorbs.
+* No valid conversion within ``ready_timeout_s`` (default 4 nominal periods + 1 s; Linux
+  gives up after 50 x 100 ms = 5 s at the 1 Hz reset rate) is counted as a device error.
+* Silent reset: the configuration written here (INT/COMP set) differs from the reset value
+  0x1440 [SF §3.2], and the mask register's reset value is taken to be 0x0000; either
+  readback finds a chip that reset. ``check_config`` compares both (ALRT_F, bit 7, is a
+  flag and is ignored).
+
+Stuck value: a thermopile reading that stops changing cannot be told from a steady scene
+by itself. Off by default (``stuck_after = 0``). A board where the noise is known to be
+several LSB (0.03125 degC) can set ``stuck_after = N``: N identical raw TOBJ words in a row
+set ``health.stuck``. The TMP007's noise figure is not in the fact sheet, so N is the
+board's decision. A chip that stops converting is found by the ready timeout instead.
+
+Poll rate: ``default_rate_hz = 8``, twice the fastest conversion rate (4/s, CR = 0), so no
+conversion is missed at any CR and a sample is at most 125 ms old when collected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from drivers.base import Driver, DriverError
+from hal.errors import WrongDeviceError
+from hal.regmap import Reg, RegisterMap, RegisterTransport, register_transport
+
+MANUFACTURER_ID = 0x5449  # "TI" [SF §3.1]
+DEVICE_ID = 0x0078  # [SF §3.1]
+CONFIG_RESET = 0x1440  # MOD = 1, CR = 2, TC = 1 [SF §3.2, §3.3]
+
+# configuration bits [SF §3.3]
+CFG_RST = 0x8000
+CFG_MOD = 0x1000
+CFG_CR_SHIFT = 9
+CFG_CR_MASK = 0x0E00
+CFG_ALRT_EN = 0x0100
+CFG_ALRT_F = 0x0080  # alert flag: read-only, changes on its own
+CFG_TC = 0x0040
+CFG_INT_COMP = 0x0020
+
+# status and status-mask bits [SF §3.4]
+ST_ALRT = 0x8000
+ST_CRT = 0x4000  # conversion ready
+ST_OH = 0x2000
+ST_OL = 0x1000
+ST_LH = 0x0800
+ST_LL = 0x0400
+ST_NVF = 0x0200  # data INVALID when set
+ST_MEM_C = 0x0100
+
+#: conversions per second -> CR code, and averages per CR code [SF §3.3] (codes 0..4;
+#: 5..7 are low-power variants and not offered, as in Linux)
+RATE_TO_CR = {4.0: 0, 2.0: 1, 1.0: 2, 0.5: 3, 0.25: 4}
+CR_AVERAGES = {0: 1, 1: 2, 2: 4, 3: 8, 4: 16, 5: 1, 6: 2, 7: 4}
+
+TEMP_LSB_C = 0.03125  # [SF §3.5]
+TEMP_SHIFT = 2  # 14-bit value in bits 15:2 [SF §3.5]
+
+#: ``RegisterMap`` numbers registers by byte address, so a 2-byte register at pointer 0x01
+#: would overlap pointer 0x02. The TMP007 has one pointer value per 16-bit register, so the
+#: map holds register ``p`` at ``p * POINTER_STRIDE`` and ``PointerTransport`` divides back.
+POINTER_STRIDE = 2
+
+
+class PointerTransport:
+    """Register transport for pointer-addressed chips: one pointer value per register."""
+
+    def __init__(self, inner: RegisterTransport, stride: int = POINTER_STRIDE) -> None:
+        self.inner = inner
+        self.stride = stride
+
+    def read(self, addr: int, length: int) -> bytes:
+        return self.inner.read(addr // self.stride, length)
+
+    def write(self, addr: int, data: bytes) -> None:
+        self.inner.write(addr // self.stride, data)
+
+
+def _word(name: str, pointer: int, **kw: Any) -> Reg:
+    return Reg(name, pointer * POINTER_STRIDE, 2, **kw)
+
+
+# register map [SF §3.2]
+REGS = (
+    _word("vobj", 0x00, access="r", volatile=True, signed=True),
+    _word("tdie", 0x01, access="r", volatile=True, signed=True),
+    _word("config", 0x02),
+    _word("tobj", 0x03, access="r", volatile=True, signed=True),
+    _word("status", 0x04, access="r", volatile=True),
+    _word("status_mask", 0x05),
+    _word("manufacturer_id", 0x1E, access="r"),
+    _word("device_id", 0x1F, access="r"),
+)
+
+
+def decode_temperature(word: int) -> float:
+    """TDIE / TOBJ register word (unsigned or signed 16-bit) -> degC [SF §3.5]."""
+    signed = word - 0x10000 if word >= 0x8000 else word
+    return (signed >> TEMP_SHIFT) * TEMP_LSB_C
+
+
+def encode_temperature(temp_c: float) -> int:
+    """degC -> register word, rounded to 0.03125 and clamped to the 14-bit range."""
+    code = max(-8192, min(8191, round(temp_c / TEMP_LSB_C)))
+    return (code << TEMP_SHIFT) & 0xFFFF
+
+
+@dataclass(frozen=True, slots=True)
+class Tmp007Sample:
+    t_ns: int
+    object_temperature_c: float
+    die_temperature_c: float
+
+
+class Tmp007(Driver):
+    compatible: ClassVar[tuple[str, ...]] = ("ti,tmp007",)
+    #: twice the fastest conversion rate (4/s) [SF §3.3]
+    default_rate_hz: ClassVar[float] = 8.0
+
+    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+        super().__init__(name, handle, params)
+        p = self.params
+        self.rate_hz = float(p.get("conversion_rate_hz", 1.0))
+        if self.rate_hz not in RATE_TO_CR:
+            raise DriverError(f"{name}: conversion_rate_hz={self.rate_hz} not in "
+                              f"{sorted(RATE_TO_CR)}")
+        self.cr = RATE_TO_CR[self.rate_hz]
+        self.transient_correction = bool(p.get("transient_correction", True))
+        self.comparator_mode = bool(p.get("comparator_mode", True))
+        self.period_ns = int(1e9 / self.rate_hz)
+        self.min_gap_ns = int(float(p.get("min_gap_fraction", 0.5)) * self.period_ns)
+        self.ready_timeout_ns = int(float(p.get("ready_timeout_s",
+                                                4.0 / self.rate_hz + 1.0)) * 1e9)
+        self.stuck_after = int(p.get("stuck_after", 0))
+        self.regmap = RegisterMap(PointerTransport(register_transport(handle)), REGS,
+                                  byte_order="big", name=name)
+        self._next_check_ns: int | None = None
+        self._waiting_since_ns: int | None = None
+        self._last_raw: int | None = None
+        self._same_raw = 0
+        #: polls that found CRT clear or the data invalid (not errors)
+        self.not_ready_polls = 0
+        #: conversions flagged invalid (CRT set with nVF set)
+        self.invalid_conversions = 0
+
+    # identity and setup -------------------------------------------------------------------
+    def _probe(self) -> None:
+        manuf = self.regmap.read("manufacturer_id")
+        if manuf != MANUFACTURER_ID:
+            raise WrongDeviceError(self.name, "manufacturer_id", MANUFACTURER_ID, manuf)
+        dev = self.regmap.read("device_id")
+        if dev != DEVICE_ID:
+            raise WrongDeviceError(self.name, "device_id", DEVICE_ID, dev)
+
+    def config_word(self) -> int:
+        """The configuration register value this driver writes [SF §3.3]."""
+        word = CFG_MOD | (self.cr << CFG_CR_SHIFT)
+        if self.transient_correction:
+            word |= CFG_TC
+        if self.comparator_mode:
+            word |= CFG_INT_COMP
+        return word
+
+    def mask_word(self) -> int:
+        """Status mask/enable: conversion-ready and data-valid enables, as Linux does."""
+        return ST_CRT | ST_NVF
+
+    def _configure(self) -> None:
+        self.regmap.write("config", self.config_word())
+        self.regmap.write("status_mask", self.mask_word())
+        self._next_check_ns = None
+        self._waiting_since_ns = None
+
+    def _config_ok(self) -> bool:
+        cfg = self.regmap.read("config") & ~(CFG_ALRT_F | CFG_RST)
+        mask = self.regmap.read("status_mask")
+        return cfg == self.config_word() and mask == self.mask_word()
+
+    def soft_reset(self) -> None:
+        """Set RST (config bit 15): the chip returns to its reset values [SF §3.3]."""
+        self.regmap.write("config", CFG_RST)
+        self.regmap.invalidate()
+        self._next_check_ns = None
+        self._waiting_since_ns = None
+
+    # measure / collect ----------------------------------------------------------------------
+    def _on_error(self) -> None:
+        self._next_check_ns = None
+
+    def _step(self, t_ns: int) -> Tmp007Sample | None:
+        if self._waiting_since_ns is None:
+            self._waiting_since_ns = t_ns
+        if self._next_check_ns is not None and t_ns < self._next_check_ns:
+            return None
+        status = self.regmap.read("status")
+        if status & ST_CRT and not status & ST_NVF:
+            tobj = self.regmap.read("tobj")
+            tdie = self.regmap.read("tdie")
+            self._track_stuck(tobj)
+            self._next_check_ns = t_ns + self.min_gap_ns
+            self._waiting_since_ns = t_ns
+            return Tmp007Sample(t_ns=t_ns, object_temperature_c=decode_temperature(tobj),
+                                die_temperature_c=decode_temperature(tdie))
+        if status & ST_CRT:
+            self.invalid_conversions += 1  # conversion done but flagged invalid
+        self.not_ready_polls += 1
+        if t_ns - self._waiting_since_ns > self.ready_timeout_ns:
+            self._waiting_since_ns = t_ns
+            raise DriverError(f"{self.name}: no valid conversion for "
+                              f"{self.ready_timeout_ns / 1e9:.1f} s (status 0x{status:04X})")
+        return None
+
+    def _track_stuck(self, raw: int) -> None:
+        if self.stuck_after <= 0:
+            return
+        if raw == self._last_raw:
+            self._same_raw += 1
+        else:
+            self._same_raw = 1
+            self._last_raw = raw
+        self.health.stuck = self._same_raw >= self.stuck_after
+
+    def resolution(self, quantity: str) -> float:
+        if quantity in ("object_temperature_c", "die_temperature_c"):
+            return TEMP_LSB_C
+        raise KeyError(quantity)

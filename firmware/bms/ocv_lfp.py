@@ -1,0 +1,118 @@
+"""The firmware's LiFePO4 OCV(SOC) curve and its derivative.
+
+The firmware keeps its own copy of the table (it must never import the simulation). The
+default is the public LFP table of ``reference/bms_facts.md`` section 3: 21 points from 0 %
+to 100 % SOC. Between the points a monotone cubic Hermite interpolant (Fritsch-Carlson
+slopes) is used, so the plateau stays flat without overshoot and dOCV/dSOC is continuous,
+which the EKF's measurement Jacobian needs. Beyond 0..1 the curve continues along its end
+tangents. The table is injectable: pass any ascending (soc, volts) list.
+
+Observability note: between 20 % and 90 % SOC the curve rises only ~96 mV, and around 45-55 %
+by under 1 mV per 10 % SOC; voltage tells the estimator little there and SOC is carried
+by coulomb counting. The top knee (95-100 %) and the bottom (< 15 %) are steep.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+#: LFP open-circuit voltage table: (state of charge as a fraction, volts)
+LFP_OCV_POINTS: tuple[tuple[float, float], ...] = (
+    (0.00, 2.833), (0.05, 3.132), (0.10, 3.177), (0.15, 3.190), (0.20, 3.213),
+    (0.25, 3.226), (0.30, 3.240), (0.35, 3.252), (0.40, 3.262), (0.45, 3.264),
+    (0.50, 3.265), (0.55, 3.268), (0.60, 3.271), (0.65, 3.275), (0.70, 3.283),
+    (0.75, 3.296), (0.80, 3.304), (0.85, 3.308), (0.90, 3.309), (0.95, 3.314),
+    (1.00, 3.392),
+)  # fmt: skip
+
+
+def _knot_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Shape-preserving knot derivatives (Fritsch-Carlson, harmonic-mean form)."""
+    n = len(x)
+    h = np.diff(x)
+    sec = np.diff(y) / h
+    if n == 2:
+        return np.array([sec[0], sec[0]])
+    d = np.zeros(n)
+    prod = sec[:-1] * sec[1:]
+    w_left = 2.0 * h[1:] + h[:-1]
+    w_right = h[1:] + 2.0 * h[:-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inner = (w_left + w_right) / (w_left / sec[:-1] + w_right / sec[1:])
+    d[1:-1] = np.where(prod > 0.0, inner, 0.0)
+    for end, (h0, h1, s0, s1) in ((0, (h[0], h[1], sec[0], sec[1])),
+                                  (n - 1, (h[-1], h[-2], sec[-1], sec[-2]))):  # fmt: skip
+        t = ((2.0 * h0 + h1) * s0 - h0 * s1) / (h0 + h1)
+        if t * s0 <= 0.0:
+            t = 0.0
+        elif s0 * s1 < 0.0 and abs(t) > 3.0 * abs(s0):
+            t = 3.0 * s0
+        d[end] = t
+    return d
+
+
+class OcvCurve:
+    """OCV(SOC), dOCV/dSOC and the inverse, vectorised over cells."""
+
+    def __init__(self, points: Sequence[tuple[float, float]] = LFP_OCV_POINTS) -> None:
+        table = np.array(sorted((float(s), float(v)) for s, v in points))
+        if table.shape[0] < 2 or np.any(np.diff(table[:, 0]) <= 0.0):
+            raise ValueError("an OCV table needs two or more distinct, ascending SOC points")
+        if np.any(np.diff(table[:, 1]) < 0.0):
+            raise ValueError("OCV must not decrease with SOC")
+        x, y = table[:, 0], table[:, 1]
+        d = _knot_slopes(x, y)
+        h = np.diff(x)
+        sec = np.diff(y) / h
+        self.soc_points = x
+        self.ocv_points_v = y
+        # piece j (searchsorted index): j = 0 below the table, j = len(x) above it
+        self._base = np.r_[x[0], x[:-1], x[-1]]
+        self._a0 = np.r_[y[0], y[:-1], y[-1]]
+        self._a1 = np.r_[d[0], d[:-1], d[-1]]
+        self._a2 = np.r_[0.0, (3.0 * sec - 2.0 * d[:-1] - d[1:]) / h, 0.0]
+        self._a3 = np.r_[0.0, (d[:-1] + d[1:] - 2.0 * sec) / h**2, 0.0]
+
+    def _piece(self, soc: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        s = np.asarray(soc, dtype=float)
+        j = np.searchsorted(self.soc_points, s, side="right")
+        return j, s - self._base[j]
+
+    def ocv_v(self, soc: np.ndarray | float) -> np.ndarray:
+        """Open-circuit voltage (V) at each SOC."""
+        j, u = self._piece(soc)
+        return self._a0[j] + u * (self._a1[j] + u * (self._a2[j] + u * self._a3[j]))
+
+    def docv_dsoc(self, soc: np.ndarray | float) -> np.ndarray:
+        """Slope dOCV/dSOC (V per unit SOC) at each SOC."""
+        j, u = self._piece(soc)
+        return self._a1[j] + u * (2.0 * self._a2[j] + 3.0 * self._a3[j] * u)
+
+    def ocv_and_slope(self, soc: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Both at once (one table look-up)."""
+        j, u = self._piece(soc)
+        a1, a2, a3 = self._a1[j], self._a2[j], self._a3[j]
+        v = self._a0[j] + u * (a1 + u * (a2 + u * a3))
+        g = a1 + u * (2.0 * a2 + 3.0 * a3 * u)
+        return v, g
+
+    def soc_from_ocv(self, ocv_v: np.ndarray | float, iterations: int = 48) -> np.ndarray:
+        """Inverse by vectorised bisection over the table span (clipped to 0..1).
+
+        In the plateau the inverse is ill-conditioned: use it only at rest and only
+        with a covariance that reflects the local slope."""
+        v = np.asarray(ocv_v, dtype=float)
+        lo = np.full(v.shape, self.soc_points[0])
+        hi = np.full(v.shape, self.soc_points[-1])
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            above = self.ocv_v(mid) > v
+            hi = np.where(above, mid, hi)
+            lo = np.where(above, lo, mid)
+        return np.clip(0.5 * (lo + hi), 0.0, 1.0)
+
+
+#: the default curve, built once
+LFP_OCV = OcvCurve()

@@ -1,0 +1,311 @@
+"""State of charge by a dual extended Kalman filter, vectorised across the cells.
+
+Formulation after Plett (2004), "EKF for BMS of LiPB-based HEV battery packs, Part 3: state
+and parameter estimation": two EKFs run side by side for every cell, sharing one innovation.
+
+* State filter, x = [SOC, V1, V2] (V2 dropped when ``n_rc = 1``), on a Thevenin model with
+  two RC branches (time constants fixed in the configuration)::
+
+      SOC_k = SOC_{k-1} - eta * i_k * dt / (3600 * Q)           (i > 0: discharge)
+      V1_k  = a1 * V1_{k-1} + R1 * (1 - a1) * i_k,   a1 = exp(-dt / tau1)
+      V2_k  = a2 * V2_{k-1} + R2 * (1 - a2) * i_k,   a2 = exp(-dt / tau2)
+      y_k   = OCV(SOC_k) - V1_k - V2_k - R0 * i_k
+
+  The transition is linear in x, so F = A = diag(1, a1, a2); the measurement Jacobian is
+  H_x = [dOCV/dSOC, -1, -1].
+* Parameter filter, theta = [R0, R1, Q_ah], random walk theta_k = theta_{k-1} + w_k, with
+  the measurement Jacobian taken as the *total* derivative of y with respect to theta,
+  H_theta = dg/dtheta + H_x * dx_k^-/dtheta. The state sensitivities are propagated as
+  dx_k^-/dtheta = df/dtheta + A * dx_{k-1}^+/dtheta and
+  dx_k^+/dtheta = dx_k^-/dtheta - K_x * H_theta (the dK/dtheta term is neglected, as Plett
+  does). A parameter with zero initial and process variance stays fixed.
+
+Every cell's small filter is updated at once with numpy array operations on (N, 3) and
+(N, 3, 3) arrays; there is no Python loop over cells. The measurement is a scalar per cell,
+so the update is a rank-one correction.
+
+One robustness addition (``adaptive_soc``): on LFP the OCV curve is nearly flat over most of
+the range, so after a first update in a steep region the SOC variance can collapse around a
+wrong value sitting on the plateau (the gain there is ~0). A slow moving average of the
+normalised innovation squared (NIS, ~1 for a consistent filter) is kept per cell; while it
+stays above ``nis_gate`` extra SOC process noise is injected so the filter can move again.
+Disable it to get the textbook DEKF (the filterpy equivalence tests do).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from firmware.bms.ocv_lfp import LFP_OCV, OcvCurve
+
+#: parameter vector layout
+R0, R1, CAPACITY = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class DekfConfig:
+    """Model, prior and noise settings (all per cell; nominal values of the fleet cell)."""
+
+    capacity_ah: float = 25.0
+    r0_ohm: float = 1.3e-3
+    r1_ohm: float = 0.7e-3
+    r2_ohm: float = 0.8e-3
+    tau1_s: float = 6.0
+    tau2_s: float = 90.0
+    n_rc: int = 2
+    #: charge efficiency applied to charging current (discharge is 1)
+    coulomb_efficiency: float = 1.0
+    # -- initial state uncertainty (1 sigma)
+    soc_std0: float = 0.05
+    v_rc_std0_v: float = 0.01
+    # -- noise
+    meas_noise_v: float = 3.0e-3
+    #: unmodelled resistance (RC structure, tau spread): adds (this * i)^2 to the state
+    #: filter's measurement variance, so heavy current does not push SOC around
+    model_error_ohm: float = 1.0e-4
+    #: also add the parameter uncertainty seen through the output, H_theta P_theta H_theta^T
+    param_uncertainty_in_state: bool = True
+    current_noise_a: float = 0.5
+    soc_random_walk_per_sqrt_s: float = 2.0e-6
+    v_rc_random_walk_v_per_sqrt_s: float = 2.0e-4
+    # -- parameter filter: initial sigma and random-walk sigma per sqrt(s); 0 = fixed
+    r0_std0_ohm: float = 3.0e-4
+    r1_std0_ohm: float = 2.0e-4
+    capacity_std0_ah: float = 0.5
+    r0_random_walk_ohm_per_sqrt_s: float = 2.0e-6
+    r1_random_walk_ohm_per_sqrt_s: float = 1.0e-6
+    capacity_random_walk_ah_per_sqrt_s: float = 1.0e-5
+    estimate_params: bool = True
+    #: parameters are clipped to [lo, hi] times their nominal value
+    param_bounds_rel: tuple[float, float] = (0.3, 3.0)
+    capacity_bounds_rel: tuple[float, float] = (0.7, 1.3)
+    # -- innovation-driven SOC covariance recovery (see module docstring)
+    adaptive_soc: bool = True
+    nis_time_constant_s: float = 20.0
+    nis_gate: float = 3.0
+    soc_boost_per_s: float = 2.0e-4
+    soc_std_max: float = 0.3
+
+
+class SocDekf:
+    """Dual EKF SOC estimator for ``n_cells`` cells."""
+
+    def __init__(
+        self,
+        n_cells: int,
+        config: DekfConfig | None = None,
+        initial_soc: float | np.ndarray = 0.5,
+        ocv: OcvCurve | None = None,
+    ) -> None:
+        cfg = config if config is not None else DekfConfig()
+        if cfg.n_rc not in (1, 2):
+            raise ValueError("n_rc must be 1 or 2")
+        self.config = cfg
+        self.n_cells = int(n_cells)
+        self.ocv = ocv if ocv is not None else LFP_OCV
+        n, nx = self.n_cells, 1 + cfg.n_rc
+        self.nx = nx
+        self._x = np.zeros((n, nx))
+        self._px = np.zeros((n, nx, nx))
+        self.reset_soc(initial_soc, cfg.soc_std0)
+        self._theta = np.tile([cfg.r0_ohm, cfg.r1_ohm, cfg.capacity_ah], (n, 1))
+        p0 = np.array([cfg.r0_std0_ohm, cfg.r1_std0_ohm, cfg.capacity_std0_ah]) ** 2
+        q_th = np.array(
+            [
+                cfg.r0_random_walk_ohm_per_sqrt_s,
+                cfg.r1_random_walk_ohm_per_sqrt_s,
+                cfg.capacity_random_walk_ah_per_sqrt_s,
+            ]
+        ) ** 2
+        if not cfg.estimate_params:
+            p0[:] = 0.0
+            q_th[:] = 0.0
+        self._p_theta = np.tile(np.diag(p0), (n, 1, 1))
+        self._q_theta_per_s = q_th
+        nominal = self._theta[0].copy()
+        lo_r, hi_r = cfg.param_bounds_rel
+        lo_q, hi_q = cfg.capacity_bounds_rel
+        self._theta_lo = nominal * np.array([lo_r, lo_r, lo_q])
+        self._theta_hi = nominal * np.array([hi_r, hi_r, hi_q])
+        # d x / d theta of the posterior state, per cell: (n, nx, 3)
+        self._dxdth = np.zeros((n, nx, 3))
+        self._nis_avg = np.ones(n)
+        self._q_rc = np.full(cfg.n_rc, cfg.v_rc_random_walk_v_per_sqrt_s**2)
+        self._dt_cache = -1.0
+        self._diag = np.arange(nx)
+        self.innovation_v = np.zeros(n)
+        self.predicted_v = np.zeros(n)
+        self.steps = 0
+
+    # ----------------------------------------------------------------- set-up
+    def reset_soc(self, soc: float | np.ndarray, std: float | np.ndarray) -> None:
+        """Restart the state filter at ``soc`` (fraction) with 1-sigma ``std``; the RC
+        voltages restart at 0 with their configured prior."""
+        n = self.n_cells
+        self._x[:] = 0.0
+        self._x[:, 0] = np.broadcast_to(np.asarray(soc, dtype=float), (n,))
+        self._px[:] = 0.0
+        self._px[:, 0, 0] = np.broadcast_to(np.asarray(std, dtype=float) ** 2, (n,))
+        for j in range(1, self.nx):
+            self._px[:, j, j] = self.config.v_rc_std0_v**2
+
+    def init_from_rest_voltages(self, cell_voltages_v: np.ndarray) -> None:
+        """Initialise SOC from relaxed (rest) voltages through the inverse OCV; the prior
+        sigma follows the local slope, so a cell on the plateau starts very uncertain."""
+        v = np.asarray(cell_voltages_v, dtype=float)
+        soc = self.ocv.soc_from_ocv(v)
+        slope = np.maximum(self.ocv.docv_dsoc(soc), 1e-4)
+        std = np.clip(2.0 * self.config.meas_noise_v / slope, 0.01, self.config.soc_std_max)
+        self.reset_soc(soc, std)
+
+    def _transition(self, dt_s: float) -> np.ndarray:
+        if dt_s != self._dt_cache:
+            cfg = self.config
+            taus = (cfg.tau1_s, cfg.tau2_s)[: cfg.n_rc]
+            a = np.ones(self.nx)
+            a[1:] = np.exp(-dt_s / np.array(taus))
+            self._a = a
+            self._aa = np.outer(a, a)
+            self._dt_cache = dt_s
+        return self._a
+
+    # ----------------------------------------------------------------- the filter
+    def step(
+        self,
+        cell_voltages_v: np.ndarray,
+        current_a: float,
+        dt_s: float,
+        extra_current_a: np.ndarray | float = 0.0,
+    ) -> np.ndarray:
+        """One predict + update of every cell's state and parameter filters.
+
+        ``cell_voltages_v``: measured cell voltages (V); ``current_a``: pack current (A,
+        + = discharge), taken as the mean over the last ``dt_s`` and as the present value;
+        ``extra_current_a``: per-cell extra drain the firmware knows of (balancing bleed).
+        Returns the SOC array (a view; copy it to keep it)."""
+        cfg = self.config
+        v_meas = np.asarray(cell_voltages_v, dtype=float)
+        i = float(current_a) + np.asarray(extra_current_a, dtype=float)
+        i = np.broadcast_to(i, (self.n_cells,))
+        a = self._transition(dt_s)
+        x, px, th, pth, dxd = self._x, self._px, self._theta, self._p_theta, self._dxdth
+        r0, r1, q_ah = th[:, R0], th[:, R1], th[:, CAPACITY]
+
+        # --- parameter time update (random walk)
+        if cfg.estimate_params:
+            pth[:, (0, 1, 2), (0, 1, 2)] += self._q_theta_per_s * dt_s
+
+        # --- state time update, x = A x + B(theta) i
+        eta = 1.0 if cfg.coulomb_efficiency == 1.0 else np.where(i < 0, cfg.coulomb_efficiency, 1.0)
+        b_soc = -eta * dt_s / (3600.0 * q_ah)
+        x[:, 0] += b_soc * i
+        x[:, 1] = a[1] * x[:, 1] + r1 * (1.0 - a[1]) * i
+        if self.nx == 3:
+            x[:, 2] = a[2] * x[:, 2] + cfg.r2_ohm * (1.0 - a[2]) * i
+        px *= self._aa
+        q_soc = (cfg.current_noise_a * dt_s / (3600.0 * q_ah)) ** 2
+        q_soc = q_soc + cfg.soc_random_walk_per_sqrt_s**2 * dt_s
+        if cfg.adaptive_soc:
+            q_soc = q_soc + np.where(self._nis_avg > cfg.nis_gate, cfg.soc_boost_per_s * dt_s, 0.0)
+            q_soc = np.where(px[:, 0, 0] > cfg.soc_std_max**2, 0.0, q_soc)
+        px[:, 0, 0] += q_soc
+        px[:, self._diag[1:], self._diag[1:]] += self._q_rc * dt_s
+
+        # --- sensitivities of the prior state to theta: D- = df/dtheta + A D+
+        if cfg.estimate_params:
+            dxd *= a[None, :, None]
+            dxd[:, 0, CAPACITY] -= b_soc * i / q_ah
+            dxd[:, 1, R1] += (1.0 - a[1]) * i
+
+        # --- output and innovation
+        ocv, slope = self.ocv.ocv_and_slope(x[:, 0])
+        y = ocv - x[:, 1] - r0 * i
+        if self.nx == 3:
+            y = y - x[:, 2]
+        e = v_meas - y
+        h = np.empty((self.n_cells, self.nx))
+        h[:, 0] = slope
+        h[:, 1:] = -1.0
+        r_meas = cfg.meas_noise_v**2
+        r_state = r_meas + (cfg.model_error_ohm * i) ** 2
+        if cfg.estimate_params:
+            # total derivative of the output wrt theta, at the prior
+            h_th = np.matmul(h[:, None, :], dxd)[:, 0, :]
+            h_th[:, R0] -= i
+            pht = np.matmul(pth, h_th[:, :, None])[:, :, 0]
+            var_th = np.einsum("ij,ij->i", h_th, pht)
+            if cfg.param_uncertainty_in_state:
+                r_state = r_state + var_th
+
+        # --- state measurement update (scalar measurement: rank-one)
+        ph = np.matmul(px, h[:, :, None])[:, :, 0]
+        s = np.einsum("ij,ij->i", h, ph) + r_state
+        k = ph / s[:, None]
+        x += k * e[:, None]
+        px -= k[:, :, None] * ph[:, None, :]
+        px += np.swapaxes(px, 1, 2)
+        px *= 0.5
+
+        # --- parameter measurement update with the total derivative
+        if cfg.estimate_params:
+            s_th = var_th + r_meas
+            k_th = pht / s_th[:, None]
+            th += k_th * e[:, None]
+            pth -= k_th[:, :, None] * pht[:, None, :]
+            pth += np.swapaxes(pth, 1, 2)
+            pth *= 0.5
+            np.clip(th, self._theta_lo, self._theta_hi, out=th)
+            dxd -= k[:, :, None] * h_th[:, None, :]
+
+        if cfg.adaptive_soc:
+            alpha = min(1.0, dt_s / cfg.nis_time_constant_s)
+            self._nis_avg += alpha * (e * e / s - self._nis_avg)
+        np.clip(x[:, 0], -0.1, 1.1, out=x[:, 0])
+        self.innovation_v = e
+        self.predicted_v = y
+        self.steps += 1
+        return x[:, 0]
+
+    # ----------------------------------------------------------------- outputs
+    @property
+    def soc(self) -> np.ndarray:
+        """Estimated SOC of every cell (fraction)."""
+        return self._x[:, 0].copy()
+
+    @property
+    def soc_std(self) -> np.ndarray:
+        return np.sqrt(np.maximum(self._px[:, 0, 0], 0.0))
+
+    @property
+    def state(self) -> np.ndarray:
+        """(N, nx) array: SOC, V1 (, V2)."""
+        return self._x.copy()
+
+    @property
+    def state_covariance(self) -> np.ndarray:
+        """(N, nx, nx) posterior covariance of the state filter."""
+        return self._px.copy()
+
+    @property
+    def params(self) -> np.ndarray:
+        """(N, 3) array: R0 (ohm), R1 (ohm), capacity (Ah)."""
+        return self._theta.copy()
+
+    @property
+    def param_covariance(self) -> np.ndarray:
+        return self._p_theta.copy()
+
+    @property
+    def r0_ohm(self) -> np.ndarray:
+        return self._theta[:, R0].copy()
+
+    @property
+    def capacity_ah(self) -> np.ndarray:
+        return self._theta[:, CAPACITY].copy()
+
+    @property
+    def nis_average(self) -> np.ndarray:
+        """Slow average of the normalised innovation squared (about 1 when consistent)."""
+        return self._nis_avg.copy()

@@ -1,0 +1,178 @@
+"""Node base class: a rate table of tasks, a topic blackboard, CAN in and out.
+
+Each tick runs in a fixed order: drain CAN receive, poll due drivers, run node logic, send
+queued CAN frames. Tasks are declared in a rate table (name, rate, budget, phase); the
+scheduler decides which are due.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import can
+
+from firmware.runtime.dictionary import MessageDictionary, RxCounters
+from firmware.runtime.stats import NodeStats
+from firmware.runtime.topics import Topics
+from hal.clock import Clock
+
+PHASES = ("poll", "logic", "tx")
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    rate_hz: float
+    budget_us: float
+    fn: Callable[[int], None]
+    phase: str = "logic"
+
+
+@dataclass
+class NodeContext:
+    """What the board loader hands a node: nothing here names a backend."""
+
+    name: str
+    clock: Clock
+    can_bus: can.BusABC | None
+    dictionary: MessageDictionary
+    devices: dict[str, Any] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    log: logging.Logger | None = None
+
+
+class Node:
+    """Base of the five node applications."""
+
+    name = "node"
+    tick_hz = 100
+    heartbeat_message = ""
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self.ctx = ctx
+        self.name = ctx.name
+        self.clock = ctx.clock
+        self.bus = ctx.can_bus
+        self.dict = ctx.dictionary
+        self.devices = ctx.devices
+        self.config = ctx.config
+        self.log = ctx.log or logging.getLogger(f"pod.{ctx.name}")
+        self.topics = Topics()
+        self.rx = RxCounters()
+        self.stats = NodeStats()
+        self.tx_errors = 0
+        self.tx_frames = 0
+        self.state = 0
+        self._outbox: list[can.Message] = []
+        self._handlers: dict[str, Callable[[dict[str, Any], int], None]] = {}
+        self._hb_counter = 0
+        self.hung = False
+        self.crashed: str | None = None
+        self.tasks: list[Task] = []
+
+    # setup --------------------------------------------------------------------------------
+    def setup(self) -> None:
+        """Probe devices and build the rate table. Subclasses extend ``rate_table``."""
+        self.tasks = sorted(self.rate_table(), key=lambda t: PHASES.index(t.phase))
+        if self.heartbeat_message:
+            self.tasks.append(Task("heartbeat", 10, 200, self._send_heartbeat, "tx"))
+
+    def rate_table(self) -> list[Task]:
+        return []
+
+    def probe_devices(self) -> dict[str, bool]:
+        """Identify every device; a missing one is reported, never fatal."""
+        found = {}
+        for dev_name, drv in self.devices.items():
+            ok = drv.try_probe()
+            found[dev_name] = ok
+            if not ok:
+                self.log.warning("%s: device %s missing: %s", self.name, dev_name,
+                                 drv.health.last_error)
+        return found
+
+    def device_task(self, dev_name: str, rate_hz: float, budget_us: float = 500) -> Task:
+        """Poll one driver at ``rate_hz``; publish each new sample as topic ``dev_name``;
+        run the driver's periodic config re-check when it is due."""
+        drv = self.devices[dev_name]
+
+        def run(t_ns: int) -> None:
+            if drv.recheck_due(t_ns):
+                drv.check_config(t_ns)
+            sample = drv.poll(t_ns)
+            if sample is not None:
+                self.topics.publish(dev_name, sample, t_ns)
+
+        return Task(f"poll_{dev_name}", rate_hz, budget_us, run, "poll")
+
+    def device_health(self, dev_name: str) -> int:
+        """2-bit health code of a device for CAN frames (3 = missing or not fitted)."""
+        drv = self.devices.get(dev_name)
+        return 3 if drv is None else drv.health.code
+
+    def subscribe(self, message: str, fn: Callable[[dict[str, Any], int], None]) -> None:
+        if message not in self.dict.by_name:
+            raise KeyError(f"{self.name}: no message {message} in the dictionary")
+        self._handlers[message] = fn
+
+    # CAN ----------------------------------------------------------------------------------
+    def send(self, message: str, signals: dict[str, Any]) -> None:
+        """Queue a frame for the end of this tick (strict encode: a bad value is a bug)."""
+        self._outbox.append(self.dict.encode(message, signals))
+
+    def drain_rx(self, t_ns: int) -> None:
+        if self.bus is None:
+            return
+        while True:
+            try:
+                msg = self.bus.recv(timeout=0.0)
+            except (can.CanError, OSError) as exc:
+                self.rx.dropped["bus_error"] += 1
+                self.log.debug("%s: receive error %s", self.name, exc)
+                return
+            if msg is None:
+                return
+            decoded = self.dict.decode(msg, self.rx)
+            if decoded is None:
+                continue
+            name, values = decoded
+            fn = self._handlers.get(name)
+            if fn is not None:
+                t_rx = int(round(msg.timestamp * 1e9)) if msg.timestamp else t_ns
+                fn(values, t_rx)
+
+    def flush_tx(self) -> None:
+        if self.bus is None:
+            self._outbox.clear()
+            return
+        for msg in self._outbox:
+            try:
+                self.bus.send(msg)
+                self.tx_frames += 1
+            except (can.CanError, OSError, Exception) as exc:  # noqa: BLE001 - bus-off etc.
+                self.tx_errors += 1
+                self.log.debug("%s: send failed: %s", self.name, exc)
+        self._outbox.clear()
+
+    def _send_heartbeat(self, t_ns: int) -> None:
+        self._hb_counter = (self._hb_counter + 1) & 0xFF
+        self.send(self.heartbeat_message, {"counter": self._hb_counter, "state": self.state,
+                                            "health": self.health_bits()})
+
+    def health_bits(self) -> int:
+        return 0
+
+    # summary ------------------------------------------------------------------------------
+    def sensor_health(self) -> dict[str, dict[str, int]]:
+        out = {}
+        for dev_name, drv in self.devices.items():
+            h = getattr(drv, "health", None)
+            if h is not None:
+                out[f"{self.name}.{dev_name}"] = h.as_summary()
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        return {}

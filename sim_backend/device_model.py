@@ -1,0 +1,219 @@
+"""Strict register-file device models.
+
+A model holds the chip's registers with their datasheet reset values and access rules. An
+access the chip would not accept (an undefined address, a write to a read-only register)
+raises ``UnexpectedAccess``: simulated devices fail loudly, so a driver bug shows up in a
+test instead of reading a plausible zero. Fault hooks let tests and scenarios make the chip
+misbehave the way real ones do.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from hal.errors import NackError
+from hal.i2c import I2cMsg
+from sim_backend.world import World
+
+
+class UnexpectedAccess(AssertionError):
+    """A driver touched the model in a way the real chip does not support."""
+
+
+@dataclass(frozen=True, slots=True)
+class RegDef:
+    """One byte-wide register of a model: reset value and which bits a write may change."""
+
+    addr: int
+    reset: int = 0x00
+    readable: bool = True
+    writable: bool = False
+    write_mask: int = 0xFF
+
+
+@dataclass
+class ModelFaults:
+    """What a test or scenario has made the chip do."""
+
+    nack: bool = False
+    corrupt_next_reads: int = 0
+    stuck: dict[int, int] | None = None
+    slow_factor: float = 1.0
+    dead: bool = False
+
+
+class DeviceModel:
+    """Base of every simulated device: identity, world access, seeded noise, faults, log."""
+
+    #: compatible string of the chip this model stands for (e.g. "bosch,bmp280")
+    compatible: str = ""
+
+    def __init__(self, world: World, name: str, params: dict | None = None) -> None:
+        self.world = world
+        self.name = name
+        self.params = dict(params or {})
+        self.rng: np.random.Generator = world.rng(f"model:{name}")
+        self.faults = ModelFaults()
+        self.access_log: deque[tuple[int, str, int, int]] = deque(maxlen=4096)
+        self.resets = 0
+        #: physical values set by a test; they win over the world's truth
+        self.overrides: dict[str, float] = {}
+        #: 0 turns off noise and bias (the contract test reads exact values back)
+        self.noise_scale = float(self.params.get("noise_scale", 1.0))
+
+    #: how a test mounts this model and what it can set, used by the generic contract test:
+    #: {"interface": "i2c"|"spi"|"serial"|"adc"|"gpio", "address": int, "driver_params": {},
+    #:  "model_params": {}, "quantities": {name: (lo, hi)}, "poll_period_ns": int}
+    CONTRACT: dict = {}
+
+    def set_physical(self, quantity: str, value: float) -> None:
+        """Zephyr-style emulator backdoor: make the chip see this physical value."""
+        self.overrides[quantity] = float(value)
+
+    def truth(self, quantity: str, world_value: float) -> float:
+        return self.overrides.get(quantity, world_value)
+
+    def noise(self, sigma: float) -> float:
+        """Seeded Gaussian noise scaled by ``noise_scale``."""
+        if self.noise_scale == 0.0 or sigma == 0.0:
+            return 0.0
+        return float(self.rng.normal(0.0, sigma * self.noise_scale))
+
+    @property
+    def t_ns(self) -> int:
+        return self.world.t_ns
+
+    # fault hooks --------------------------------------------------------------------------
+    def inject(self, kind: str, **params: object) -> None:
+        """Scenario and test entry point; models extend it with their own kinds."""
+        if kind == "nack":
+            self.faults.nack = bool(params.get("on", True))
+        elif kind == "dead":
+            self.faults.dead = bool(params.get("on", True))
+        elif kind == "corrupt_next_read":
+            self.faults.corrupt_next_reads += int(params.get("count", 1))  # type: ignore[arg-type]
+        elif kind == "stuck":
+            self.freeze()
+        elif kind == "slow_conversion":
+            self.faults.slow_factor = float(params.get("factor", 3.0))  # type: ignore[arg-type]
+        elif kind == "silent_reset":
+            self.silent_reset()
+        else:
+            raise ValueError(f"{self.name}: unknown fault kind {kind!r}")
+
+    def freeze(self) -> None:
+        """Stuck value: outputs stop changing (models override to freeze their data)."""
+        raise ValueError(f"{self.name}: stuck-value fault not supported by this model")
+
+    def silent_reset(self) -> None:
+        """Power glitch: registers back to reset values, no error on the bus."""
+        self.resets += 1
+
+    def check_alive(self) -> None:
+        if self.faults.nack or self.faults.dead:
+            raise NackError(f"{self.name}: no acknowledge")
+
+    def corrupt(self, data: bytes) -> bytes:
+        """Flip bits of a read when a corrupt-read fault is armed."""
+        if self.faults.corrupt_next_reads <= 0 or not data:
+            return data
+        self.faults.corrupt_next_reads -= 1
+        out = bytearray(data)
+        i = int(self.rng.integers(0, len(out)))
+        out[i] ^= 1 << int(self.rng.integers(0, 8))
+        return bytes(out)
+
+
+class RegisterFileModel(DeviceModel):
+    """Byte-addressed register file with an auto-incrementing pointer (Bosch style).
+
+    Subclasses define ``REGS`` and override ``on_write`` (side effects of a write) and
+    ``refresh`` (bring volatile registers up to the world's time before a read).
+    """
+
+    REGS: tuple[RegDef, ...] = ()
+
+    def __init__(self, world: World, name: str, params: dict | None = None) -> None:
+        super().__init__(world, name, params)
+        self.defs: dict[int, RegDef] = {r.addr: r for r in self.REGS}
+        self.regs: dict[int, int] = {}
+        self._pointer = 0
+        self.reset_registers()
+
+    def reset_registers(self) -> None:
+        self.regs = {r.addr: r.reset for r in self.REGS}
+
+    def silent_reset(self) -> None:
+        super().silent_reset()
+        self.reset_registers()
+
+    # hooks for subclasses ---------------------------------------------------------------
+    def refresh(self) -> None:
+        """Update volatile registers to ``self.t_ns``."""
+
+    def on_write(self, addr: int, value: int) -> None:
+        """A register was written (after the mask was applied)."""
+
+    # strict accessors -------------------------------------------------------------------
+    def read_reg(self, addr: int) -> int:
+        d = self.defs.get(addr)
+        if d is None or not d.readable:
+            raise UnexpectedAccess(f"{self.name}: read of undefined register 0x{addr:02X}")
+        if self.faults.stuck and addr in self.faults.stuck:
+            return self.faults.stuck[addr]
+        return self.regs[addr]
+
+    def write_reg(self, addr: int, value: int) -> None:
+        d = self.defs.get(addr)
+        if d is None:
+            raise UnexpectedAccess(f"{self.name}: write to undefined register 0x{addr:02X}")
+        if not d.writable:
+            raise UnexpectedAccess(f"{self.name}: write to read-only register 0x{addr:02X}")
+        self.access_log.append((self.t_ns, "w", addr, value))
+        self.regs[addr] = (self.regs[addr] & ~d.write_mask) | (value & d.write_mask)
+        self.on_write(addr, value & 0xFF)
+
+    def read_burst(self, addr: int, length: int) -> bytes:
+        self.refresh()
+        out = bytes(self.read_reg(addr + i) for i in range(length))
+        self.access_log.append((self.t_ns, "r", addr, length))
+        return self.corrupt(out)
+
+    # I2C protocol -----------------------------------------------------------------------
+    def i2c_transfer(self, msgs: list[I2cMsg]) -> list[bytes]:
+        self.check_alive()
+        out: list[bytes] = []
+        for m in msgs:
+            if m.read:
+                data = self.read_burst(self._pointer, m.length)
+                self._pointer += m.length
+                out.append(data)
+            else:
+                if not m.data:
+                    continue  # address-only probe (quick write)
+                self._pointer = m.data[0]
+                for i, b in enumerate(m.data[1:]):
+                    self.write_reg(self._pointer + i, b)
+        return out
+
+    # SPI protocol (Bosch: bit 7 = read, writes are addr/data pairs) ----------------------
+    def spi_transfer(self, tx: bytes) -> bytes:
+        self.check_alive()
+        if not tx:
+            return b""
+        if tx[0] & 0x80:
+            addr = self._spi_addr(tx[0] & 0x7F)
+            data = self.read_burst(addr, len(tx) - 1)
+            return b"\xff" + data
+        if len(tx) % 2:
+            raise UnexpectedAccess(f"{self.name}: SPI write of odd length {len(tx)}")
+        for i in range(0, len(tx), 2):
+            self.write_reg(self._spi_addr(tx[i] & 0x7F), tx[i + 1])
+        return b"\xff" * len(tx)
+
+    def _spi_addr(self, addr7: int) -> int:
+        """Map a 7-bit SPI address to the register address (BMP280 sets bit 7 back)."""
+        return addr7
