@@ -141,6 +141,11 @@ class Bmp280(Driver):
         self.calib: Calibration | None = None
         self._ready_ns: int | None = None
         self.not_ready_polls = 0
+        # a live 20-bit ADC with oversampling never repeats its raw burst many times in a row:
+        # that many identical bursts means a stuck output register
+        self.stuck_after = int(p.get("stuck_after", 25))
+        self._last_raw: bytes | None = None
+        self._same_raw = 0
 
     # identity and setup -------------------------------------------------------------------
     def _probe(self) -> None:
@@ -200,6 +205,9 @@ class Bmp280(Driver):
 
     def _collect(self, stamp_ns: int) -> Bmp280Sample | None:
         raw = self.regmap.read_block("press_msb", 6)  # one burst keeps P and T consistent
+        self._same_raw = self._same_raw + 1 if raw == self._last_raw else 0
+        self._last_raw = raw
+        self.health.stuck = self._same_raw >= self.stuck_after
         adc_P = (raw[0] << 12) | (raw[1] << 4) | (raw[2] >> 4)
         adc_T = (raw[3] << 12) | (raw[4] << 4) | (raw[5] >> 4)
         if adc_T == SKIPPED or adc_P == SKIPPED:

@@ -67,6 +67,8 @@ class DekfConfig:
     model_error_ohm: float = 1.0e-4
     #: also add the parameter uncertainty seen through the output, H_theta P_theta H_theta^T
     param_uncertainty_in_state: bool = True
+    #: transients are modelled worst: adds (this * (i_k - i_{k-1}))^2 as well
+    transient_error_ohm: float = 5.0e-4
     current_noise_a: float = 0.5
     soc_random_walk_per_sqrt_s: float = 2.0e-6
     v_rc_random_walk_v_per_sqrt_s: float = 2.0e-4
@@ -135,6 +137,7 @@ class SocDekf:
         self._q_rc = np.full(cfg.n_rc, cfg.v_rc_random_walk_v_per_sqrt_s**2)
         self._dt_cache = -1.0
         self._diag = np.arange(nx)
+        self._i_last = 0.0
         self.innovation_v = np.zeros(n)
         self.predicted_v = np.zeros(n)
         self.steps = 0
@@ -178,17 +181,26 @@ class SocDekf:
         current_a: float,
         dt_s: float,
         extra_current_a: np.ndarray | float = 0.0,
+        mean_current_a: float | None = None,
     ) -> np.ndarray:
         """One predict + update of every cell's state and parameter filters.
 
         ``cell_voltages_v``: measured cell voltages (V); ``current_a``: pack current (A,
         + = discharge), taken as the mean over the last ``dt_s`` and as the present value;
-        ``extra_current_a``: per-cell extra drain the firmware knows of (balancing bleed).
+        ``extra_current_a``: per-cell extra drain the firmware knows of (balancing bleed);
+        ``mean_current_a``: the mean pack current over the interval if known (a coulomb
+        counter), used for the time update instead of ``current_a``.
         Returns the SOC array (a view; copy it to keep it)."""
         cfg = self.config
         v_meas = np.asarray(cell_voltages_v, dtype=float)
-        i = float(current_a) + np.asarray(extra_current_a, dtype=float)
-        i = np.broadcast_to(i, (self.n_cells,))
+        extra = np.asarray(extra_current_a, dtype=float)
+        i = np.broadcast_to(float(current_a) + extra, (self.n_cells,))
+        if mean_current_a is None:
+            i_prop = i
+        else:
+            i_prop = np.broadcast_to(float(mean_current_a) + extra, (self.n_cells,))
+        di = float(current_a) - self._i_last
+        self._i_last = float(current_a)
         a = self._transition(dt_s)
         x, px, th, pth, dxd = self._x, self._px, self._theta, self._p_theta, self._dxdth
         r0, r1, q_ah = th[:, R0], th[:, R1], th[:, CAPACITY]
@@ -198,12 +210,15 @@ class SocDekf:
             pth[:, (0, 1, 2), (0, 1, 2)] += self._q_theta_per_s * dt_s
 
         # --- state time update, x = A x + B(theta) i
-        eta = 1.0 if cfg.coulomb_efficiency == 1.0 else np.where(i < 0, cfg.coulomb_efficiency, 1.0)
+        if cfg.coulomb_efficiency == 1.0:
+            eta: float | np.ndarray = 1.0
+        else:
+            eta = np.where(i_prop < 0.0, cfg.coulomb_efficiency, 1.0)
         b_soc = -eta * dt_s / (3600.0 * q_ah)
-        x[:, 0] += b_soc * i
-        x[:, 1] = a[1] * x[:, 1] + r1 * (1.0 - a[1]) * i
+        x[:, 0] += b_soc * i_prop
+        x[:, 1] = a[1] * x[:, 1] + r1 * (1.0 - a[1]) * i_prop
         if self.nx == 3:
-            x[:, 2] = a[2] * x[:, 2] + cfg.r2_ohm * (1.0 - a[2]) * i
+            x[:, 2] = a[2] * x[:, 2] + cfg.r2_ohm * (1.0 - a[2]) * i_prop
         px *= self._aa
         q_soc = (cfg.current_noise_a * dt_s / (3600.0 * q_ah)) ** 2
         q_soc = q_soc + cfg.soc_random_walk_per_sqrt_s**2 * dt_s
@@ -216,8 +231,8 @@ class SocDekf:
         # --- sensitivities of the prior state to theta: D- = df/dtheta + A D+
         if cfg.estimate_params:
             dxd *= a[None, :, None]
-            dxd[:, 0, CAPACITY] -= b_soc * i / q_ah
-            dxd[:, 1, R1] += (1.0 - a[1]) * i
+            dxd[:, 0, CAPACITY] -= b_soc * i_prop / q_ah
+            dxd[:, 1, R1] += (1.0 - a[1]) * i_prop
 
         # --- output and innovation
         ocv, slope = self.ocv.ocv_and_slope(x[:, 0])
@@ -229,7 +244,7 @@ class SocDekf:
         h[:, 0] = slope
         h[:, 1:] = -1.0
         r_meas = cfg.meas_noise_v**2
-        r_state = r_meas + (cfg.model_error_ohm * i) ** 2
+        r_state = r_meas + (cfg.model_error_ohm * i) ** 2 + (cfg.transient_error_ohm * di) ** 2
         if cfg.estimate_params:
             # total derivative of the output wrt theta, at the prior
             h_th = np.matmul(h[:, None, :], dxd)[:, 0, :]

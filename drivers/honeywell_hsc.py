@@ -1,0 +1,221 @@
+"""Honeywell TruStability HSC (and SSC) digital pressure sensor, over I2C or SPI.
+
+Facts: ``reference/sensor_facts.md`` §5 ([SF §5]), from the Linux driver
+``drivers/iio/pressure/hsc030pa.c`` [LNX-hsc], its device-tree binding [LNX-hsc-dt] and
+Honeywell's I2C technical note [HON-I2C-TN].
+
+The part has no registers and takes no commands: a reading is a plain read of 2, 3 or 4
+bytes [SF §5]. On I2C that is a read message; on SPI, 4 bytes are clocked out and MOSI is
+ignored (zeros are sent). The bus choice lives in ``FrameReader`` alone, which takes the
+handle the board file gave and reads n bytes (``I2cDevice.read(n)`` or
+``SpiDevice.transfer(bytes(n))``); the driver logic never branches on the bus. On SPI the
+reader keeps the clock at or below 800 kHz [LNX-hsc-dt] by lowering ``speed_hz``.
+
+Frame (big-endian) [SF §5], [LNX-hsc]: byte 1 = S1 S0 B13..B8, byte 2 = B7..B0, byte 3 =
+T10..T3, byte 4 = T2 T1 T0 and 5 don't-care bits. Status S1:S0:
+
+* 00 normal, valid data: a sample.
+* 10 stale (already read since the last conversion): not ready, retried at the next poll
+  and counted in ``not_ready_polls``. It is not an error.
+* 11 diagnostic condition: a device fault (``DriverError``, counted in ``health.errors``).
+* 01 command mode ("factory programming" in Linux): the part should never be in it in
+  service. It is treated as a device fault too.
+
+Pressure: P = (counts - Omin) * (Pmax - Pmin) / (Omax - Omin) + Pmin, with Omin/Omax from the
+transfer function (``transfer_function`` "A" 10-90 %, "B" 5-95 %, "C" 5-85 %, "F" 4-94 % of
+2^14, table ``TRANSFER_FUNCTIONS``) and the range from ``pmin_pa``/``pmax_pa`` or a part-number
+triplet in ``range`` (default "030PA" = 0..206843 Pa) [SF §5]. Omax for A is 14746 as in
+Linux (90 % of 16384 is 14745.6; some Honeywell text says 14745, UNVERIFIED).
+
+Temperature (``read_temperature``, default True, 4-byte frames): T = counts11 * 200 / 2047 - 50
+degC [SF §5]. With ``read_temperature = False`` the driver reads 2 bytes and
+``temperature_c`` is None.
+
+Probe (no ID register): read one frame and check it is plausible. Status must be 00 or 10
+(an all-ones bus, or a part in diagnostic or command mode, fails), and the bridge counts
+must lie within the transfer function's output window widened by ``probe_margin_counts``
+(default 328, 2 % of 2^14, so that a pressure slightly outside the range still probes). A
+bus stuck low (counts 0) fails. A failure raises ``WrongDeviceError``.
+
+Config re-check: the part has no configuration to lose, so ``check_config`` has nothing to
+compare. A reset during operation only costs a few stale frames while the part restarts.
+
+Stuck value: a bridge that stops changing cannot be told from a steady pressure by itself.
+Off by default (``stuck_after = 0``). A board that knows its part's noise spans several
+counts can set ``stuck_after = N``: N identical bridge counts in a row set ``health.stuck``.
+
+Poll rate: ``default_rate_hz = 100``. That is fast enough for tube pressure alarms and well
+under the part's update rate (about 1 kHz for the fast parts, UNVERIFIED per part), so each
+poll sees a fresh conversion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from drivers.base import Driver, DriverError
+from hal.errors import WrongDeviceError
+from hal.i2c import I2cDevice
+
+STATUS_NORMAL, STATUS_COMMAND, STATUS_STALE, STATUS_DIAGNOSTIC = 0b00, 0b01, 0b10, 0b11
+STATUS_NAMES = {0: "normal", 1: "command mode", 2: "stale", 3: "diagnostic"}
+BRIDGE_BITS = 14
+BRIDGE_MASK = (1 << BRIDGE_BITS) - 1
+TEMP_COUNTS_MAX = 2047  # 11-bit temperature [SF §5]
+SPI_MAX_HZ = 800_000  # [LNX-hsc-dt]
+
+#: transfer function -> (Omin, Omax) output counts [SF §5], [LNX-hsc]
+TRANSFER_FUNCTIONS: dict[str, tuple[int, int]] = {
+    "A": (1638, 14746),  # 10 % .. 90 %
+    "B": (819, 15565),  # 5 % .. 95 %
+    "C": (819, 13926),  # 5 % .. 85 %
+    "F": (655, 15401),  # 4 % .. 94 %
+}
+
+#: a few part-number range triplets -> (Pmin, Pmax) in Pa [SF §5]
+RANGES: dict[str, tuple[float, float]] = {
+    "030PA": (0.0, 206843.0),  # 0..30 psi absolute
+    "001BG": (0.0, 100000.0),  # 0..1 bar gauge
+    "001PD": (-6895.0, 6895.0),  # +-1 psi differential
+}
+
+
+class FrameReader:
+    """Reads n bytes from the sensor whatever the bus: the only place the bus is chosen.
+
+    I2C: one read message (``I2cDevice.read``). SPI: ``transfer(bytes(n))``, clocking out
+    zeros on MOSI, which the part ignores [LNX-hsc-dt]; the clock is capped at 800 kHz.
+    """
+
+    def __init__(self, handle: Any) -> None:
+        self.handle = handle
+        if isinstance(handle, I2cDevice):
+            self._read = handle.read
+        elif hasattr(handle, "transfer"):
+            if getattr(handle, "speed_hz", 0) > SPI_MAX_HZ:
+                handle.speed_hz = SPI_MAX_HZ
+            self._read = lambda n: handle.transfer(bytes(n))
+        else:
+            raise TypeError(f"no HSC frame reader for {type(handle).__name__}")
+
+    def read(self, length: int) -> bytes:
+        data = bytes(self._read(length))
+        if len(data) != length:
+            raise DriverError(f"short read: {len(data)} of {length} bytes")
+        return data
+
+
+@dataclass(frozen=True, slots=True)
+class HscFrame:
+    status: int
+    bridge_counts: int
+    temperature_counts: int | None
+
+
+def parse_frame(raw: bytes) -> HscFrame:
+    """2..4 bytes as read -> status, 14-bit bridge counts, 11-bit temperature counts [SF §5]."""
+    if len(raw) < 2:
+        raise ValueError("an HSC frame has at least 2 bytes")
+    status = raw[0] >> 6
+    bridge = ((raw[0] << 8) | raw[1]) & BRIDGE_MASK
+    temp: int | None = None
+    if len(raw) >= 4:
+        temp = ((raw[2] << 8) | raw[3]) >> 5  # T10..T0 in bits 15:5 of the last word
+    return HscFrame(status, bridge, temp)
+
+
+def counts_to_pressure(counts: int, omin: int, omax: int, pmin: float, pmax: float) -> float:
+    """Transfer function [SF §5]: output counts -> pressure in the units of pmin/pmax."""
+    return (counts - omin) * (pmax - pmin) / (omax - omin) + pmin
+
+
+def counts_to_temperature(counts11: int) -> float:
+    """11-bit temperature counts -> degC [SF §5]."""
+    return counts11 * 200.0 / TEMP_COUNTS_MAX - 50.0
+
+
+@dataclass(frozen=True, slots=True)
+class HscSample:
+    t_ns: int
+    pressure_pa: float
+    temperature_c: float | None
+
+
+class HoneywellHsc(Driver):
+    compatible: ClassVar[tuple[str, ...]] = ("honeywell,hsc",)
+    #: tube pressure alarms; well under the part's ~1 kHz update rate
+    default_rate_hz: ClassVar[float] = 100.0
+
+    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+        super().__init__(name, handle, params)
+        p = self.params
+        self.transfer_function = str(p.get("transfer_function", "A")).upper()
+        if self.transfer_function not in TRANSFER_FUNCTIONS:
+            raise DriverError(f"{name}: transfer_function {self.transfer_function!r} not in "
+                              f"{sorted(TRANSFER_FUNCTIONS)}")
+        self.omin, self.omax = TRANSFER_FUNCTIONS[self.transfer_function]
+        rng = str(p.get("range", "030PA")).upper()
+        if rng not in RANGES and ("pmin_pa" not in p or "pmax_pa" not in p):
+            raise DriverError(f"{name}: range {rng!r} unknown; give pmin_pa and pmax_pa")
+        pmin, pmax = RANGES.get(rng, (0.0, 0.0))
+        self.pmin_pa = float(p.get("pmin_pa", pmin))
+        self.pmax_pa = float(p.get("pmax_pa", pmax))
+        if self.pmax_pa <= self.pmin_pa:
+            raise DriverError(f"{name}: pmax_pa must exceed pmin_pa")
+        self.read_temperature = bool(p.get("read_temperature", True))
+        self.frame_len = 4 if self.read_temperature else 2
+        self.probe_margin = int(p.get("probe_margin_counts", 328))
+        self.stuck_after = int(p.get("stuck_after", 0))
+        self.reader = FrameReader(handle)
+        self.not_ready_polls = 0
+        self.last_frame: HscFrame | None = None
+        self._last_counts: int | None = None
+        self._same_counts = 0
+
+    # identity -------------------------------------------------------------------------------
+    def _probe(self) -> None:
+        frame = parse_frame(self.reader.read(self.frame_len))
+        if frame.status not in (STATUS_NORMAL, STATUS_STALE):
+            raise WrongDeviceError(self.name, "status bits", STATUS_NORMAL, frame.status)
+        lo, hi = self.omin - self.probe_margin, self.omax + self.probe_margin
+        if not lo <= frame.bridge_counts <= hi:
+            expect = self.omin if frame.bridge_counts < lo else self.omax
+            raise WrongDeviceError(self.name, "bridge counts", expect, frame.bridge_counts)
+
+    def _configure(self) -> None:
+        """Nothing to configure: the part takes no commands in normal mode [SF §5]."""
+
+    # measure ----------------------------------------------------------------------------------
+    def _step(self, t_ns: int) -> HscSample | None:
+        frame = parse_frame(self.reader.read(self.frame_len))
+        self.last_frame = frame
+        if frame.status == STATUS_STALE:
+            self.not_ready_polls += 1
+            return None
+        if frame.status != STATUS_NORMAL:
+            raise DriverError(f"{self.name}: status {frame.status:02b} "
+                              f"({STATUS_NAMES[frame.status]})")
+        self._track_stuck(frame.bridge_counts)
+        pressure = counts_to_pressure(frame.bridge_counts, self.omin, self.omax,
+                                      self.pmin_pa, self.pmax_pa)
+        temp = (counts_to_temperature(frame.temperature_counts)
+                if frame.temperature_counts is not None else None)
+        return HscSample(t_ns=t_ns, pressure_pa=pressure, temperature_c=temp)
+
+    def _track_stuck(self, counts: int) -> None:
+        if self.stuck_after <= 0:
+            return
+        if counts == self._last_counts:
+            self._same_counts += 1
+        else:
+            self._same_counts = 1
+            self._last_counts = counts
+        self.health.stuck = self._same_counts >= self.stuck_after
+
+    def resolution(self, quantity: str) -> float:
+        if quantity == "pressure_pa":
+            return (self.pmax_pa - self.pmin_pa) / (self.omax - self.omin)
+        if quantity == "temperature_c":
+            return 200.0 / TEMP_COUNTS_MAX
+        raise KeyError(quantity)

@@ -1,0 +1,240 @@
+"""NXP LM75A digital temperature sensor and thermal watchdog, over I2C.
+
+Facts: ``reference/sensor_facts.md`` §4 ([SF §4]) and ``reference/bms_facts.md`` §5
+([BMS §5]), from the NXP LM75A datasheet rev 04 [LM75A-DS], the NXP LM75B datasheet
+[LM75B-DS] and TI SNIS153B [TI-LM75B].
+
+Registers are selected by a pointer byte whose 2 LSBs name the register [SF §4]:
+Temp (0, 16-bit, read-only), Conf (1, 8-bit), Thyst (2, 16-bit, POR 0x4B00 = 75 degC), Tos
+(3, 16-bit, POR 0x5000 = 80 degC). Words are MSB first. ``RegisterMap`` numbers registers
+by byte address, so the map keeps register ``p`` at ``p * POINTER_STRIDE`` and a
+``PointerTransport`` divides it back (one pointer value per register, whatever its width).
+
+Formats (variant table ``VARIANTS``, param ``variant``; [BMS §5] asks for it to be
+configurable):
+
+* ``"lm75a"`` (NXP LM75A/LM75B): Temp is 11-bit two's complement in bits 15:5,
+  value = signed16 >> 5 * 0.125 degC [SF §4], [LM75A-DS p8].
+* ``"lm75"`` (legacy 9-bit parts, e.g. TI LM75B/LM75C): bits 15:7,
+  value = signed16 >> 7 * 0.5 degC [BMS §5].
+
+Tos/Thyst are 9-bit two's complement in bits 15:7, 0.5 degC/LSB, on both variants [SF §4].
+
+Conf [SF §4]: B0 SHUTDOWN, B1 OS_COMP_INT (0 comparator, 1 interrupt), B2 OS_POL (0 active
+low), B4:B3 fault queue 1/2/4/6 (the coding is TI's; the same coding on the NXP part is
+UNVERIFIED), B7:B5 reserved (written 0).
+
+Params: ``tos_c`` (default 80), ``thyst_c`` (75), ``os_mode`` ("comparator" |
+"interrupt"), ``os_active_high`` (False), ``fault_queue`` (default 2: one noisy conversion
+above Tos does not trip OS, at the cost of one extra conversion period of latency),
+``conversion_period_s`` (default 0.1, UNVERIFIED: the LM75A converts about every 100 ms).
+
+The LM75A has no data-ready flag: the Temp register always holds the last finished
+conversion. So that a sample is not the same conversion read twice, a poll reads Temp only
+when ``conversion_period_s`` has passed since the last read, and returns None otherwise.
+
+Config re-check: Conf, Tos and Thyst are read back and compared with what was written. The
+default fault queue (2) makes Conf differ from its POR value 0x00, so a silent reset is
+found with the default settings. A configuration equal to the POR values would make a
+reset invisible, and also harmless, because nothing would have been lost.
+
+Stuck value: a temperature that stops changing cannot be told from a steady board
+temperature (0.125 degC steps, slow thermal mass), so there is no stuck detection.
+
+Poll rate: ``default_rate_hz = 2``. A board temperature changes over seconds, and two reads
+a second stay well under the conversion rate (about 10/s), so each read is a fresh
+conversion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from drivers.base import Driver, DriverError
+from hal.errors import WrongDeviceError
+from hal.regmap import Reg, RegisterMap, RegisterTransport, register_transport
+
+# pointer values [SF §4]
+PTR_TEMP, PTR_CONF, PTR_THYST, PTR_TOS = 0x00, 0x01, 0x02, 0x03
+POINTER_STRIDE = 2
+
+# Conf bits [SF §4]
+CONF_SHUTDOWN = 0x01
+CONF_OS_COMP_INT = 0x02  # 1 = interrupt mode
+CONF_OS_POL = 0x04  # 1 = OS active high
+CONF_FAULT_QUEUE_SHIFT = 3
+CONF_FAULT_QUEUE_MASK = 0x18
+CONF_RESERVED = 0xE0
+FAULT_QUEUE_CODE = {1: 0b00, 2: 0b01, 4: 0b10, 6: 0b11}  # [TI-LM75B]; NXP UNVERIFIED
+
+# power-on reset values [SF §4]
+POR_CONF = 0x00
+POR_THYST = 0x4B00  # 75 degC
+POR_TOS = 0x5000  # 80 degC
+
+LIMIT_LSB_C = 0.5  # Tos / Thyst: 9 bits in 15:7 [SF §4]
+LIMIT_SHIFT = 7
+
+
+@dataclass(frozen=True, slots=True)
+class Variant:
+    """Temperature register format of one part family."""
+
+    bits: int
+    shift: int
+    lsb_c: float
+
+
+VARIANTS: dict[str, Variant] = {
+    "lm75a": Variant(bits=11, shift=5, lsb_c=0.125),  # [SF §4], [LM75A-DS p8]
+    "lm75": Variant(bits=9, shift=7, lsb_c=0.5),  # [BMS §5]
+}
+
+
+class PointerTransport:
+    """Register transport for pointer-addressed chips: one pointer value per register."""
+
+    def __init__(self, inner: RegisterTransport, stride: int = POINTER_STRIDE) -> None:
+        self.inner = inner
+        self.stride = stride
+
+    def read(self, addr: int, length: int) -> bytes:
+        return self.inner.read(addr // self.stride, length)
+
+    def write(self, addr: int, data: bytes) -> None:
+        self.inner.write(addr // self.stride, data)
+
+
+REGS = (
+    Reg("temp", PTR_TEMP * POINTER_STRIDE, 2, access="r", volatile=True, signed=True),
+    Reg("conf", PTR_CONF * POINTER_STRIDE, 1),
+    Reg("thyst", PTR_THYST * POINTER_STRIDE, 2),
+    Reg("tos", PTR_TOS * POINTER_STRIDE, 2),
+)
+
+
+def _signed16(word: int) -> int:
+    word &= 0xFFFF
+    return word - 0x10000 if word >= 0x8000 else word
+
+
+def decode_temperature(word: int, variant: str = "lm75a") -> float:
+    """Temp register word -> degC for the variant's format [SF §4], [BMS §5]."""
+    v = VARIANTS[variant]
+    return (_signed16(word) >> v.shift) * v.lsb_c
+
+
+def encode_temperature(temp_c: float, variant: str = "lm75a") -> int:
+    """degC -> Temp register word: rounded to the variant's LSB, clamped to its range."""
+    v = VARIANTS[variant]
+    half = 1 << (v.bits - 1)
+    code = max(-half, min(half - 1, round(temp_c / v.lsb_c)))
+    return (code << v.shift) & 0xFFFF
+
+
+def decode_limit(word: int) -> float:
+    """Tos / Thyst word -> degC (9-bit, 0.5 degC) [SF §4]."""
+    return (_signed16(word) >> LIMIT_SHIFT) * LIMIT_LSB_C
+
+
+def encode_limit(temp_c: float) -> int:
+    """degC -> Tos / Thyst word (9-bit two's complement in bits 15:7) [SF §4]."""
+    code = max(-256, min(255, round(temp_c / LIMIT_LSB_C)))
+    return (code << LIMIT_SHIFT) & 0xFFFF
+
+
+@dataclass(frozen=True, slots=True)
+class Lm75aSample:
+    t_ns: int
+    temperature_c: float
+
+
+class Lm75a(Driver):
+    compatible: ClassVar[tuple[str, ...]] = ("nxp,lm75a",)
+    #: board temperature; well under the ~10/s conversion rate
+    default_rate_hz: ClassVar[float] = 2.0
+
+    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+        super().__init__(name, handle, params)
+        p = self.params
+        self.variant = str(p.get("variant", "lm75a"))
+        if self.variant not in VARIANTS:
+            raise DriverError(f"{name}: variant {self.variant!r} not in {sorted(VARIANTS)}")
+        self.tos_c = float(p.get("tos_c", 80.0))
+        self.thyst_c = float(p.get("thyst_c", 75.0))
+        if self.thyst_c > self.tos_c:
+            raise DriverError(f"{name}: thyst_c {self.thyst_c} above tos_c {self.tos_c}")
+        self.os_mode = str(p.get("os_mode", "comparator"))
+        if self.os_mode not in ("comparator", "interrupt"):
+            raise DriverError(f"{name}: os_mode must be comparator or interrupt")
+        self.os_active_high = bool(p.get("os_active_high", False))
+        self.fault_queue = int(p.get("fault_queue", 2))
+        if self.fault_queue not in FAULT_QUEUE_CODE:
+            raise DriverError(f"{name}: fault_queue={self.fault_queue} not in "
+                              f"{sorted(FAULT_QUEUE_CODE)}")
+        self.min_interval_ns = int(float(p.get("conversion_period_s", 0.1)) * 1e9)
+        self.shutdown = False
+        self.regmap = RegisterMap(PointerTransport(register_transport(handle)), REGS,
+                                  byte_order="big", name=name)
+        self._next_read_ns: int | None = None
+
+    # identity and setup -------------------------------------------------------------------
+    def _probe(self) -> None:
+        """No ID register: check that the chip answers and that what it returns fits the
+        format (reserved Conf bits 0, the 7 unused Tos/Thyst bits 0 [SF §4]). A part with
+        the same register layout at this address would pass; a missing one NACKs."""
+        conf = self.regmap.read("conf")
+        if conf & CONF_RESERVED:
+            raise WrongDeviceError(self.name, "conf reserved bits", 0, conf & CONF_RESERVED)
+        for reg in ("tos", "thyst"):
+            word = self.regmap.read(reg)
+            if word & 0x007F:
+                raise WrongDeviceError(self.name, f"{reg} unused bits", 0, word & 0x007F)
+
+    def conf_byte(self) -> int:
+        conf = FAULT_QUEUE_CODE[self.fault_queue] << CONF_FAULT_QUEUE_SHIFT
+        if self.os_mode == "interrupt":
+            conf |= CONF_OS_COMP_INT
+        if self.os_active_high:
+            conf |= CONF_OS_POL
+        if self.shutdown:
+            conf |= CONF_SHUTDOWN
+        return conf
+
+    def _configure(self) -> None:
+        self.regmap.write("tos", encode_limit(self.tos_c))
+        self.regmap.write("thyst", encode_limit(self.thyst_c))
+        self.regmap.write("conf", self.conf_byte())
+        self._next_read_ns = None
+
+    def _config_ok(self) -> bool:
+        return (self.regmap.read("conf") == self.conf_byte()
+                and self.regmap.read("tos") == encode_limit(self.tos_c)
+                and self.regmap.read("thyst") == encode_limit(self.thyst_c))
+
+    def set_shutdown(self, on: bool) -> None:
+        """SHUTDOWN bit (Conf B0): the chip stops converting and holds Temp [SF §4].
+        While shut down, ``poll`` returns None without touching the bus."""
+        self.shutdown = bool(on)
+        self.regmap.write("conf", self.conf_byte())
+        self._next_read_ns = None
+
+    def read_limits(self) -> tuple[float, float]:
+        """(Tos, Thyst) in degC as the chip holds them."""
+        return decode_limit(self.regmap.read("tos")), decode_limit(self.regmap.read("thyst"))
+
+    # measure --------------------------------------------------------------------------------
+    def _step(self, t_ns: int) -> Lm75aSample | None:
+        if self.shutdown:
+            return None
+        if self._next_read_ns is not None and t_ns < self._next_read_ns:
+            return None
+        word = self.regmap.read("temp")
+        self._next_read_ns = t_ns + self.min_interval_ns
+        return Lm75aSample(t_ns=t_ns, temperature_c=decode_temperature(word, self.variant))
+
+    def resolution(self, quantity: str) -> float:
+        if quantity == "temperature_c":
+            return VARIANTS[self.variant].lsb_c
+        raise KeyError(quantity)

@@ -1,0 +1,511 @@
+"""BNO055 model: strict paged register file, boot and mode-switch timing, fusion outputs
+from the world's truth, and the UART protocol face ([BNO-DS], ``sensor_facts.md`` §2).
+
+Register file
+    Page 0 and page 1 are separate maps; PAGE_ID (0x07) exists on both and selects the
+    page. Undefined addresses (0x3C and 0x6B.. on page 0; everything on page 1 but
+    PAGE_ID, ACC/MAG/GYR config 0x08..0x0B and the unique ID 0x50..0x5F) raise
+    ``UnexpectedAccess`` over I2C; over UART they answer ``EE 04``.
+    Reset values: CHIP_ID A0, ACC_ID FB, MAG_ID 32, GYR_ID 0F, SW_REV 0x0311, BL_REV 0x15
+    ([MBIENT] bytes, §2.7), ST_RESULT 0x0F, OPR_MODE CONFIG, AXIS_MAP 0x24/0x00
+    [BNO-DS p24], offsets and radii 0 [BNO-DS p31, p33].
+    UNVERIFIED, settable by params: UNIT_SEL reset (``unit_sel_reset``, 0x80: the register
+    table says 0x80 but §4.3.60 shows bit 7 clear, as a Bosch forum thread points out), page-1
+    config resets computed from the default sensor settings of Table 3-4 (ACC_Config 0x0D
+    = 4 g / 62.5 Hz, MAG_Config 0x0B = 10 Hz, GYR_Config_0 0x38 = 2000 dps / 32 Hz), the SIC
+    matrix reset (identity, 0x4000 on the diagonal).
+    Writes outside CONFIG mode to anything but PAGE_ID, OPR_MODE and SYS_TRIGGER are
+    ignored, as on the chip [BNO-DS p22], and counted in ``ignored_writes`` (writability of
+    PAGE_ID and SYS_TRIGGER in operating modes is UNVERIFIED, assumed). An AXIS_MAP_CONFIG
+    naming one axis twice (or code 11) is rejected and the old value kept [BNO-DS p24].
+
+Timing
+    Power-on and RST_SYS: the chip NACKs (I2C) / stays silent (UART) for ``boot_time_ns``
+    (650 ms typical, §2.3). OPR_MODE: CONFIG -> operating mode 7 ms, any -> CONFIG 19 ms
+    [BNO-DS p21]; operating -> operating is taken as 19 ms (UNVERIFIED). Until the switch
+    completes every output reads zero and reads of outputs are counted in
+    ``reads_during_switch``. Outputs are zero in CONFIG mode. Fusion outputs update at
+    100 Hz [BNO-DS p31].
+
+Outputs (from ``world.pod`` at read time)
+    The IMU x axis is the pod's longitudinal axis. Euler: heading = yaw, roll, pitch of
+    the world attitude (the world's angles are taken in the chip's own convention; heading
+    wrapped to [0, 360)); quaternion q = qz(heading) * qy(pitch) * qx(roll), consistent
+    with the Euler angles; gravity in the sensor frame g * (-sin p, sin r cos p, cos r cos p)
+    (a level chip reads +9.81 on z); linear acceleration = (pod accel, 0, 0) + seeded bias
+    (``bias_lia_mps2`` 0.03) + noise (``noise_lia_mps2`` 0.05); accel = linear + gravity;
+    gyro ~ 0 + noise; magnetometer a fixed Earth field rotated into the sensor frame;
+    temperature from ``world.env.<temperature_source>``. All quantised per UNIT_SEL
+    (1 m/s^2 = 100 LSB, 16 LSB/deg ...). Android orientation flips the pitch sign
+    (UNVERIFIED, see the driver). ``set_physical`` quantities: ``linear_accel_x_mps2``,
+    ``heading_deg``, ``roll_deg``, ``pitch_deg``, ``temperature_c``.
+    CALIB_STAT ramps to 3 after entering a fusion mode: gyr over ``calib_gyr_s`` (1 s),
+    acc over 2 s, mag over 3 s, sys over 4 s (scaled by ``calib_ramp_scale``, 0 = at once).
+    SYS_STATUS: 0 idle in CONFIG, 5 fusion running, 6 running without fusion; fault kind
+    ``sys_error`` (``code``) forces 1 with SYS_ERR = code.
+
+UART face (``connect_serial``)
+    Parses ``AA`` frames written into the port and emits ``BB``/``EE`` replies (§2.6):
+    bad start byte / unknown command -> ``EE 06`` (buffer dropped), length 0 -> ``EE 09``,
+    length > 128 -> ``EE 08``, undefined address -> ``EE 04``, write to a read-only
+    register -> ``EE 05`` (also op-mode config writes with ``uart_reject_op_mode_writes``;
+    by default they are ignored like on I2C and acknowledged ``EE 01``, UNVERIFIED), a
+    frame left incomplete for more than 30 ms -> ``EE 0A``; a write setting RST_SYS resets
+    the chip with no reply. Fault kind ``uart_error`` (``status``, ``count``) makes the next
+    replies that status.
+"""
+
+from __future__ import annotations
+
+import math
+
+from hal.errors import NackError
+from sim_backend.device_model import RegDef, RegisterFileModel, UnexpectedAccess
+from sim_backend.world import World
+
+BOOT_NS = 650_000_000  # [sensor_facts §2.3]
+CONFIG_TO_OP_NS = 7_000_000  # [BNO-DS p21 Table 3-6]
+TO_CONFIG_NS = 19_000_000
+FUSION_PERIOD_NS = 10_000_000  # 100 Hz fusion output [BNO-DS p31 Table 3-14]
+UART_GAP_NS = 30_000_000  # receiver resets after a 30 ms gap [§2.6]
+G = 9.80665
+
+OPR_CONFIG = 0x00
+FUSION_MODES = frozenset(range(0x08, 0x0D))
+# which sensors each operating mode powers [BNO-DS p20 Table 3-3]
+ACC_MODES = frozenset({0x01, 0x04, 0x05, 0x07, 0x08, 0x09, 0x0A, 0x0B, 0x0C})
+MAG_MODES = frozenset({0x02, 0x04, 0x06, 0x07, 0x09, 0x0A, 0x0B, 0x0C})
+GYR_MODES = frozenset({0x03, 0x05, 0x06, 0x07, 0x08, 0x0B, 0x0C})
+
+PAGE_ID = 0x07
+OPR_MODE = 0x3D
+SYS_TRIGGER = 0x3F
+AXIS_MAP_CONFIG = 0x41
+UNIT_SEL = 0x3B
+ANY_MODE_WRITABLE = frozenset({PAGE_ID, OPR_MODE, SYS_TRIGGER})
+OUTPUT_FIRST, OUTPUT_LAST = 0x08, 0x34  # data registers zeroed in CONFIG (incl. TEMP)
+
+
+def _page0(p: dict) -> tuple[RegDef, ...]:
+    sw_rev = int(p.get("sw_rev", 0x0311))
+    sic = [0] * 18
+    for i in (0, 4, 8):  # identity matrix, 0x4000 per diagonal word (UNVERIFIED)
+        sic[2 * i + 1] = 0x40
+    return (
+        RegDef(0x00, reset=int(p.get("chip_id", 0xA0))),
+        RegDef(0x01, reset=int(p.get("acc_id", 0xFB))),
+        RegDef(0x02, reset=int(p.get("mag_id", 0x32))),
+        RegDef(0x03, reset=int(p.get("gyr_id", 0x0F))),
+        RegDef(0x04, reset=sw_rev & 0xFF),
+        RegDef(0x05, reset=sw_rev >> 8),
+        RegDef(0x06, reset=int(p.get("bl_rev", 0x15))),
+        RegDef(PAGE_ID, reset=0x00, writable=True, write_mask=0x01),
+        *(RegDef(a) for a in range(0x08, 0x34)),  # data, read-only
+        RegDef(0x34),  # TEMP
+        RegDef(0x35),  # CALIB_STAT
+        RegDef(0x36, reset=int(p.get("self_test_result", 0x0F))),  # ST_RESULT
+        RegDef(0x37),  # INT_STA
+        RegDef(0x38),  # SYS_CLK_STATUS
+        RegDef(0x39),  # SYS_STATUS
+        RegDef(0x3A),  # SYS_ERR
+        RegDef(UNIT_SEL, reset=int(p.get("unit_sel_reset", 0x80)), writable=True,
+               write_mask=0x97),
+        RegDef(OPR_MODE, reset=0x00, writable=True, write_mask=0x0F),
+        RegDef(0x3E, reset=0x00, writable=True, write_mask=0x03),  # PWR_MODE
+        RegDef(SYS_TRIGGER, reset=0x00, writable=True, write_mask=0xE1),
+        RegDef(0x40, reset=0x00, writable=True, write_mask=0x03),  # TEMP_SOURCE
+        RegDef(AXIS_MAP_CONFIG, reset=0x24, writable=True, write_mask=0x3F),
+        RegDef(0x42, reset=0x00, writable=True, write_mask=0x07),  # AXIS_MAP_SIGN
+        *(RegDef(0x43 + i, reset=sic[i], writable=True) for i in range(18)),  # SIC matrix
+        *(RegDef(a, writable=True) for a in range(0x55, 0x6B)),  # offsets, radii
+    )
+
+
+def _page1(p: dict, uid: bytes) -> tuple[RegDef, ...]:
+    return (
+        RegDef(PAGE_ID, reset=0x00, writable=True, write_mask=0x01),
+        RegDef(0x08, reset=int(p.get("acc_config_reset", 0x0D)), writable=True),
+        RegDef(0x09, reset=int(p.get("mag_config_reset", 0x0B)), writable=True),
+        RegDef(0x0A, reset=int(p.get("gyr_config0_reset", 0x38)), writable=True),
+        RegDef(0x0B, reset=int(p.get("gyr_config1_reset", 0x00)), writable=True),
+        *(RegDef(0x50 + i, reset=uid[i]) for i in range(16)),
+    )
+
+
+def euler_to_quaternion(heading_rad: float, roll_rad: float,
+                        pitch_rad: float) -> tuple[float, float, float, float]:
+    """q = qz(heading) * qy(pitch) * qx(roll), as (w, x, y, z)."""
+    cy, sy = math.cos(heading_rad / 2), math.sin(heading_rad / 2)
+    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def _rotate_into_body(v: tuple[float, float, float], heading: float, roll: float,
+                      pitch: float) -> tuple[float, float, float]:
+    """R^T v for R = Rz(heading) Ry(pitch) Rx(roll)."""
+    ch, sh = math.cos(heading), math.sin(heading)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    r = ((ch * cp, ch * sp * sr - sh * cr, ch * sp * cr + sh * sr),
+         (sh * cp, sh * sp * sr + ch * cr, sh * sp * cr - ch * sr),
+         (-sp, cp * sr, cp * cr))
+    return tuple(sum(r[i][j] * v[i] for i in range(3)) for j in range(3))  # type: ignore
+
+
+def _s16(value: float, lsb: float) -> int:
+    return max(-32768, min(32767, round(value * lsb)))
+
+
+class Bno055Model(RegisterFileModel):
+    compatible = "bosch,bno055"
+    CONTRACT = {
+        "interface": "i2c",
+        "address": 0x28,  # COM3 low; 0x29 with COM3 high [sensor_facts §2.1]
+        # noise is off in the contract test, so identical bursts are expected there
+        "driver_params": {"stuck_after": 0},
+        "model_params": {},
+        "quantities": {"linear_accel_x_mps2": (-20.0, 20.0), "heading_deg": (0.0, 359.0)},
+        "poll_period_ns": 10_000_000,
+        "settle_ns": 700_000_000,  # boot: 650 ms typical [§2.3]
+    }
+
+    def __init__(self, world: World, name: str, params: dict | None = None) -> None:
+        p = dict(params or {})
+        uid = bytes(world.rng(f"model:{name}:uid").integers(0, 256, 16, dtype="uint8"))
+        self.page_defs: dict[int, dict[int, RegDef]] = {
+            0: {d.addr: d for d in _page0(p)},
+            1: {d.addr: d for d in _page1(p, uid)},
+        }
+        self.boot_time_ns = int(p.get("boot_time_ns", BOOT_NS))
+        self.ignored_writes = 0
+        self.reads_during_switch = 0
+        self.commanded_resets = 0
+        self.mode_log: list[tuple[int, int]] = []  # (t_ns, OPR_MODE written)
+        self._frozen = False
+        self._sys_error: int | None = None
+        super().__init__(world, name, p)
+        q = self.params
+        self.noise_lia = float(q.get("noise_lia_mps2", 0.05))
+        self.noise_grv = float(q.get("noise_grv_mps2", 0.01))
+        self.noise_gyr = float(q.get("noise_gyro_radps", 0.002))
+        self.noise_eul = float(q.get("noise_euler_deg", 0.02))
+        self.noise_mag = float(q.get("noise_mag_ut", 0.3))
+        bias_sigma = float(q.get("bias_lia_mps2", 0.03))
+        self.bias_lia = tuple(self.noise(bias_sigma) for _ in range(3))
+        self.temp_source = str(q.get("temperature_source", "ambient_temp_c"))
+        self.earth_field_ut = tuple(float(v) for v in q.get("earth_field_ut", (22.0, 0.0, 42.0)))
+        self.calib_ramp_scale = float(q.get("calib_ramp_scale", 1.0))
+        self.calib_ramp_s = {"gyr": 1.0, "acc": 2.0, "mag": 3.0, "sys": 4.0}
+        self.uart_reject_op_mode_writes = bool(q.get("uart_reject_op_mode_writes", False))
+        self._boot_end_ns = self.t_ns + self.boot_time_ns
+        self._port = None
+        self._uart_buf = bytearray()
+        self._uart_last_ns = 0
+        self._uart_fault: tuple[int, int] | None = None  # (status, remaining)
+
+    # register file --------------------------------------------------------------------
+    def reset_registers(self) -> None:
+        self.page_regs = {pg: {a: d.reset for a, d in defs.items()}
+                          for pg, defs in self.page_defs.items()}
+        self.regs = self.page_regs[0]
+        self.page = 0
+        self._mode = OPR_CONFIG
+        self._switch_end_ns = 0
+        self._fusion_since_ns: int | None = None
+        self._calib_start_ns: int | None = None
+        self._slot: int | None = None
+        self._pointer = 0
+
+    def _reboot(self) -> None:
+        self.reset_registers()
+        self._boot_end_ns = self.t_ns + self.boot_time_ns
+
+    def silent_reset(self) -> None:
+        """Power glitch: the chip reboots (NACKs for the boot time), back in CONFIG."""
+        super().silent_reset()
+        self._boot_end_ns = self.t_ns + self.boot_time_ns
+
+    def booting(self) -> bool:
+        return self.t_ns < self._boot_end_ns
+
+    def check_alive(self) -> None:
+        super().check_alive()
+        if self.booting():
+            raise NackError(f"{self.name}: booting, no acknowledge")
+
+    def _def(self, addr: int) -> RegDef | None:
+        return self.page_defs[self.page].get(addr)
+
+    def read_reg(self, addr: int) -> int:
+        d = self._def(addr)
+        if d is None or not d.readable:
+            raise UnexpectedAccess(
+                f"{self.name}: read of undefined register 0x{addr:02X} on page {self.page}")
+        return self.page_regs[self.page][addr]
+
+    def write_reg(self, addr: int, value: int) -> None:
+        d = self._def(addr)
+        if d is None:
+            raise UnexpectedAccess(
+                f"{self.name}: write to undefined register 0x{addr:02X} on page {self.page}")
+        if not d.writable:
+            raise UnexpectedAccess(
+                f"{self.name}: write to read-only register 0x{addr:02X} on page {self.page}")
+        self.access_log.append((self.t_ns, f"w{self.page}", addr, value))
+        if addr not in ANY_MODE_WRITABLE and not self.in_config():
+            self.ignored_writes += 1  # the chip ignores it outside CONFIG [BNO-DS p22]
+            return
+        regs = self.page_regs[self.page]
+        old = regs[addr]
+        new = (old & ~d.write_mask) | (value & d.write_mask)
+        if addr == PAGE_ID:
+            self.page = new & 1
+            for pg in self.page_regs.values():
+                pg[PAGE_ID] = self.page
+            self.regs = self.page_regs[self.page]
+            return
+        if self.page == 0 and addr == AXIS_MAP_CONFIG and not _valid_axis_map(new):
+            return  # invalid remap: previous configuration restored [BNO-DS p24]
+        regs[addr] = new
+        if self.page == 0:
+            self._on_write0(addr, new, value & 0xFF)
+
+    def _on_write0(self, addr: int, new: int, value: int) -> None:
+        if addr == OPR_MODE:
+            mode = new & 0x0F
+            self.mode_log.append((self.t_ns, mode))
+            if mode != self._mode:
+                dt = CONFIG_TO_OP_NS if self._mode == OPR_CONFIG else TO_CONFIG_NS
+                self._mode = mode
+                self._switch_end_ns = self.t_ns + int(dt * self.faults.slow_factor)
+                self._slot = None
+                if mode in FUSION_MODES:
+                    self._fusion_since_ns = self._switch_end_ns
+                    if self._calib_start_ns is None:
+                        self._calib_start_ns = self._switch_end_ns
+                else:
+                    self._fusion_since_ns = None
+        elif addr == SYS_TRIGGER:
+            if value & 0x20:  # RST_SYS [LNX-bno055.c]
+                self.commanded_resets += 1
+                self._reboot()
+                return
+            self.page_regs[0][SYS_TRIGGER] = new & 0x80  # CLK_SEL stays, triggers clear
+
+    def in_config(self) -> bool:
+        return self._mode == OPR_CONFIG and self.t_ns >= self._switch_end_ns
+
+    def switching(self) -> bool:
+        return self.t_ns < self._switch_end_ns
+
+    @property
+    def mode(self) -> int:
+        return self._mode
+
+    def read_burst(self, addr: int, length: int) -> bytes:
+        if self.page == 0 and addr <= OUTPUT_LAST and addr + length > OUTPUT_FIRST \
+                and self.switching():
+            self.reads_during_switch += 1
+        return super().read_burst(addr, length)
+
+    def spi_transfer(self, tx: bytes) -> bytes:
+        raise UnexpectedAccess(f"{self.name}: the BNO055 has no SPI interface")
+
+    # faults -------------------------------------------------------------------------------
+    def inject(self, kind: str, **params: object) -> None:
+        if kind == "stuck":
+            self._frozen = bool(params.get("on", True))
+        elif kind == "sys_error":
+            on = bool(params.get("on", True))
+            self._sys_error = int(params.get("code", 9)) if on else None  # type: ignore
+        elif kind == "uart_error":
+            self._uart_fault = (int(params.get("status", 0x07)),  # type: ignore[arg-type]
+                                int(params.get("count", 1)))  # type: ignore[arg-type]
+        else:
+            super().inject(kind, **params)
+
+    def freeze(self) -> None:
+        self._frozen = True
+
+    # physics to registers -----------------------------------------------------------------
+    def refresh(self) -> None:
+        r = self.page_regs[0]
+        t = self.t_ns
+        self._update_status(r)
+        if self._frozen:
+            return
+        if self._mode == OPR_CONFIG or self.switching():
+            for a in range(OUTPUT_FIRST, OUTPUT_LAST + 1):
+                r[a] = 0
+            return
+        slot = (t - self._switch_end_ns) // FUSION_PERIOD_NS
+        if slot == self._slot:
+            return  # outputs update at the fusion rate
+        self._slot = slot
+        self._generate(r)
+
+    def _update_status(self, r: dict[int, int]) -> None:
+        if self._sys_error is not None:
+            r[0x39], r[0x3A] = 1, self._sys_error
+        elif self._mode == OPR_CONFIG or self.switching():
+            r[0x39], r[0x3A] = 0, 0
+        else:
+            r[0x39] = 5 if self._mode in FUSION_MODES else 6
+            r[0x3A] = 0
+        r[0x35] = self._calib_stat()
+
+    def _calib_stat(self) -> int:
+        if self._calib_start_ns is None or self.t_ns < self._calib_start_ns:
+            return 0
+        elapsed = (self.t_ns - self._calib_start_ns) * 1e-9
+        levels = []
+        for k in ("sys", "gyr", "acc", "mag"):
+            ramp = self.calib_ramp_s[k] * self.calib_ramp_scale
+            level = 3 if ramp <= 0 else min(3, int(3 * elapsed / ramp))
+            if k == "mag" and self._mode not in MAG_MODES:
+                level = 0
+            levels.append(level)
+        s, g, a, m = levels
+        return (s << 6) | (g << 4) | (a << 2) | m
+
+    def _truth_attitude(self) -> tuple[float, float, float]:
+        pod = self.world.pod
+        heading = self.truth("heading_deg", math.degrees(pod.yaw_rad) % 360.0)
+        roll = self.truth("roll_deg", math.degrees(pod.roll_rad))
+        pitch = self.truth("pitch_deg", math.degrees(pod.pitch_rad))
+        return heading, roll, pitch
+
+    def _generate(self, r: dict[int, int]) -> None:
+        unit = self.page_regs[0][UNIT_SEL]
+        acc_lsb = 1.0 / (G * 1e-3) if unit & 0x01 else 100.0
+        gyr_lsb = 900.0 if unit & 0x02 else 16.0 * 180.0 / math.pi  # per rad/s
+        eul_lsb = 900.0 * math.pi / 180.0 if unit & 0x04 else 16.0  # per degree
+        mode = self._mode
+        fusion = mode in FUSION_MODES
+
+        heading, roll, pitch = self._truth_attitude()
+        heading_n = (heading + self.noise(self.noise_eul)) % 360.0
+        roll_n = roll + self.noise(self.noise_eul)
+        pitch_n = pitch + self.noise(self.noise_eul)
+        h, rr, pp = (math.radians(v) for v in (heading_n, roll_n, pitch_n))
+        grav = (-G * math.sin(pp), G * math.sin(rr) * math.cos(pp), G * math.cos(rr) * math.cos(pp))
+        grav = tuple(g + self.noise(self.noise_grv) for g in grav)
+        lia_x = self.truth("linear_accel_x_mps2", self.world.pod.accel_mps2)
+        lia = tuple(v + b + self.noise(self.noise_lia)
+                    for v, b in zip((lia_x, 0.0, 0.0), self.bias_lia, strict=True))
+        acc = tuple(a + g for a, g in zip(lia, grav, strict=True))
+        gyr = tuple(self.noise(self.noise_gyr) for _ in range(3))
+        mag = _rotate_into_body(self.earth_field_ut, h, rr, pp)
+        mag = tuple(m + self.noise(self.noise_mag) for m in mag)
+        quat = euler_to_quaternion(h, rr, pp)
+
+        def put(addr: int, values: tuple[float, ...], lsb: float, on: bool = True) -> None:
+            for i, v in enumerate(values):
+                raw = _s16(v, lsb) if on else 0
+                r[addr + 2 * i] = raw & 0xFF
+                r[addr + 2 * i + 1] = (raw >> 8) & 0xFF
+
+        put(0x08, acc, acc_lsb, mode in ACC_MODES)
+        put(0x0E, mag, 16.0, mode in MAG_MODES)
+        put(0x14, gyr, gyr_lsb, mode in GYR_MODES)
+        eul_pitch = -pitch_n if unit & 0x80 else pitch_n  # Android flips pitch (UNVERIFIED)
+        put(0x1A, (heading_n, roll_n, eul_pitch), eul_lsb, fusion)
+        put(0x20, quat, float(1 << 14), fusion)
+        put(0x28, lia, acc_lsb, fusion)
+        put(0x2E, grav, acc_lsb, fusion)
+        temp_c = self.truth("temperature_c", float(getattr(self.world.env, self.temp_source)))
+        temp_raw = round((temp_c * 9 / 5 + 32) * 2) if unit & 0x10 else round(temp_c)
+        r[0x34] = max(-128, min(127, temp_raw)) & 0xFF
+
+    # UART face ----------------------------------------------------------------------------
+    def connect_serial(self, port: object) -> None:
+        """Answer BNO055 UART commands written into ``port`` (a ``SimSerialPort``)."""
+        self._port = port
+        port.on_write = self._uart_feed  # type: ignore[attr-defined]
+        port.pump = self._uart_pump  # type: ignore[attr-defined]
+
+    def _emit(self, data: bytes) -> None:
+        if self._uart_fault is not None and data[:1] in (b"\xbb", b"\xee"):
+            status, left = self._uart_fault
+            self._uart_fault = (status, left - 1) if left > 1 else None
+            data = bytes([0xEE, status])
+        self._port.emit(data)  # type: ignore[union-attr]
+
+    def _uart_pump(self) -> None:
+        if self._uart_buf and self.t_ns - self._uart_last_ns > UART_GAP_NS:
+            self._uart_buf.clear()
+            if not self._uart_silent():
+                self._emit(bytes([0xEE, 0x0A]))  # RECEIVE_CHARACTER_TIMEOUT
+
+    def _uart_silent(self) -> bool:
+        return self.faults.nack or self.faults.dead or self.booting()
+
+    def _uart_feed(self, data: bytes) -> None:
+        self._uart_pump()
+        self._uart_last_ns = self.t_ns
+        if self._uart_silent():
+            self._uart_buf.clear()
+            return  # a booting or dead chip does not answer
+        self._uart_buf += data
+        buf = self._uart_buf
+        while buf:
+            if buf[0] != 0xAA or (len(buf) > 1 and buf[1] not in (0x00, 0x01)):
+                buf.clear()
+                self._emit(bytes([0xEE, 0x06]))  # WRONG_START_BYTE
+                return
+            if len(buf) < 4:
+                return
+            cmd, reg, n = buf[1], buf[2], buf[3]
+            if n == 0:
+                del buf[:4]
+                self._emit(bytes([0xEE, 0x09]))  # MIN_LENGTH_ERROR
+                continue
+            if n > 128:
+                buf.clear()
+                self._emit(bytes([0xEE, 0x08]))  # MAX_LENGTH_ERROR
+                return
+            if cmd == 0x01:
+                del buf[:4]
+                self._uart_read(reg, n)
+                continue
+            if len(buf) < 4 + n:
+                return
+            payload = bytes(buf[4:4 + n])
+            del buf[:4 + n]
+            self._uart_write(reg, payload)
+
+    def _uart_read(self, reg: int, n: int) -> None:
+        for a in range(reg, reg + n):
+            d = self._def(a)
+            if d is None or not d.readable:
+                self._emit(bytes([0xEE, 0x04]))  # REGMAP_INVALID_ADDRESS
+                return
+        data = self.read_burst(reg, n)
+        self._emit(bytes([0xBB, n]) + data)
+
+    def _uart_write(self, reg: int, payload: bytes) -> None:
+        for i in range(len(payload)):
+            d = self._def(reg + i)
+            if d is None:
+                self._emit(bytes([0xEE, 0x04]))
+                return
+            if not d.writable:
+                self._emit(bytes([0xEE, 0x05]))  # REGMAP_WRITE_DISABLED
+                return
+            if (self.uart_reject_op_mode_writes and reg + i not in ANY_MODE_WRITABLE
+                    and not self.in_config()):
+                self._emit(bytes([0xEE, 0x05]))
+                return
+        resets = self.commanded_resets
+        for i, b in enumerate(payload):
+            self.write_reg(reg + i, b)
+            if self.commanded_resets != resets:
+                return  # RST_SYS: the chip resets and never answers [LNX-bno055-ser]
+        self._emit(bytes([0xEE, 0x01]))
+
+
+def _valid_axis_map(value: int) -> bool:
+    axes = [(value >> s) & 3 for s in (0, 2, 4)]
+    return 3 not in axes and len(set(axes)) == 3

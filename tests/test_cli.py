@@ -1,0 +1,118 @@
+"""hil-run end to end: summary, run directory, bad input, exit codes, determinism."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import can
+import pytest
+
+WALL = ("wall_s", "realtime_factor")
+WALL_NODE = ("tick_cost_us_p50", "tick_cost_us_p99")
+
+
+def hil(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "firmware.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def strip_wall(summary: dict) -> dict:
+    s = {k: v for k, v in summary.items() if k not in WALL}
+    s["nodes"] = {n: {k: v for k, v in d.items() if k not in WALL_NODE}
+                  for n, d in s["nodes"].items()}
+    return s
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("runs") / "r1"
+    r = hil("--duration", "3", "--out", str(out))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "CAN  frames" in r.stdout and "front.bmp280" in r.stdout
+    return out
+
+
+def test_run_directory_and_summary_keys(short_run: Path) -> None:
+    s = json.loads((short_run / "summary.json").read_text())
+    for key in ("scenario", "seed", "duration_s", "wall_s", "realtime_factor", "can", "nodes"):
+        assert key in s
+    assert set(s["can"]) >= {"frames", "bus_load_pct_max", "errors"}
+    assert set(s["nodes"]) == {"nav", "front", "rear", "vehicle", "power"}
+    for n in s["nodes"].values():
+        assert set(n) >= {"ticks", "overruns", "tick_cost_us_p50", "tick_cost_us_p99"}
+        assert n["ticks"] == 300
+    assert s["duration_s"] == 3 and s["can"]["frames"] > 0
+
+
+def test_can_log_reads_back_with_python_can(short_run: Path) -> None:
+    msgs = list(can.LogReader(str(short_run / "can.blf")))
+    s = json.loads((short_run / "summary.json").read_text())
+    assert len(msgs) == s["can"]["frames"]
+    ids = {m.arbitration_id for m in msgs}
+    assert 0x101 in ids  # FRONT_ENV: the vertical slice reached the bus
+    assert {0x040, 0x041, 0x042, 0x043, 0x044} <= ids  # every node's heartbeat
+
+
+def test_slice_frame_received_by_another_node(short_run: Path) -> None:
+    s = json.loads((short_run / "summary.json").read_text())
+    v = s["node_detail"]["vehicle"]
+    assert v["front_env_frames"] >= 25
+    assert abs(v["cabin_pressure_pa"] - 101325) < 5
+
+
+def test_same_seed_same_bytes(tmp_path: Path) -> None:
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"d{i}"
+        assert hil("--duration", "2", "--seed", "7", "--out", str(out), "--quiet").returncode == 0
+        outs.append(out)
+    a, b = (o / "can.blf" for o in outs)
+    assert a.read_bytes() == b.read_bytes()
+    sa, sb = (strip_wall(json.loads((o / "summary.json").read_text())) for o in outs)
+    assert sa == sb
+    other = tmp_path / "d2"
+    assert hil("--duration", "2", "--seed", "8", "--out", str(other), "--quiet").returncode == 0
+    assert (other / "can.blf").read_bytes() != a.read_bytes()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--bogus"], "unrecognized arguments"),
+    (["--backend", "moon"], "invalid choice"),
+    (["--duration", "abc"], "invalid float"),
+    (["--duration", "-3"], "--duration"),
+    (["--seed", "-1"], "--seed"),
+    (["--scenario", "nope"], "unknown scenario"),
+    (["--backend", "linux"], "needs --board"),
+])
+def test_bad_input_one_line_exit_2(tmp_path: Path, args: list[str], needle: str) -> None:
+    out = tmp_path / "never"
+    r = hil(*args, "--out", str(out))
+    assert r.returncode == 2
+    assert needle in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) <= 2
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_bad_scenario_file(tmp_path: Path) -> None:
+    p = tmp_path / "bad.yaml"
+    p.write_text("name: bad\nduration_s: 0\n")
+    out = tmp_path / "out"
+    r = hil("--scenario", str(p), "--out", str(out))
+    assert r.returncode == 2 and "duration_s" in r.stderr and "bad.yaml" in r.stderr
+    assert "Traceback" not in r.stderr and not out.exists()
+
+
+def test_failed_expectation_exit_1(tmp_path: Path) -> None:
+    p = tmp_path / "exp.yaml"
+    p.write_text("name: exp\nduration_s: 1\nexpect:\n  min_can_frames: 100000000\n")
+    r = hil("--scenario", str(p), "--out", str(tmp_path / "o"), "--quiet")
+    assert r.returncode == 1
+    assert "EXPECTATION FAILED: min_can_frames" in r.stdout
+
+
+def test_list_scenarios() -> None:
+    r = hil("--list-scenarios")
+    assert r.returncode == 0 and "nominal" in r.stdout
