@@ -56,8 +56,12 @@ Sample units: SI whatever UNIT_SEL says (the driver converts with the UNIT_SEL s
 (w, x, y, z), microtesla, degC.
 
 UNVERIFIED assumptions (configurable):
-    - mg scale 1 LSB = 1 mg, radian Euler scale 900 LSB/rad, degF scale 2 LSB/degF (§2.4,
-      §13): used only when ``accel_unit="mg"``, ``euler_unit="rad"``, ``temp_unit="f"``.
+    - mg scale 1 LSB = 1 mg and radian Euler scale 900 LSB/rad (§2.4, §13): used only when
+      ``accel_unit="mg"`` / ``euler_unit="rad"``.
+    - degF: 1 LSB = 2 degF (``temp_unit="f"``). The fact sheet lists "1 degF = 2 LSB"
+      (UNVERIFIED), but TEMP is an s8, which could then not hold room temperature
+      (24 degC = 75.2 degF = 150 LSB); a register summary on espruino.com reads
+      "Fahrenheit (F = 2*reading)", so the inverse is used here.
     - Android orientation (``orientation="android"``) flips the sign of pitch relative to
       Windows (Table 3-13 was not captured, §2.4); the driver undoes the flip so samples are
       always in the Windows convention.
@@ -127,7 +131,7 @@ EUL_LSB_PER_DEG = 16.0  # Table 3-28
 EUL_LSB_PER_RAD = 900.0  # UNVERIFIED
 QUA_LSB = float(1 << 14)  # Table 3-31: 1 unit = 2^14 LSB
 TEMP_LSB_PER_C = 1.0
-TEMP_LSB_PER_F = 2.0  # UNVERIFIED
+TEMP_DEGF_PER_LSB = 2.0  # UNVERIFIED: F = 2 * reading (s8 range), see docstring
 
 # SYS_STATUS / SYS_ERR codes [ADA-BNO-status], [§2.5]
 SYS_STATUS_TEXT = {
@@ -246,9 +250,9 @@ class UnitScales:
 
     @property
     def temp_lsb_per_c(self) -> float:
-        """LSB per kelvin of difference (degF: 2 LSB per degF = 3.6 LSB per degC)."""
+        """LSB per degC of difference (degF: 1 LSB = 2 degF = 10/9 degC)."""
         if self.unit_sel & UNIT_TEMP_F:
-            return TEMP_LSB_PER_F * 9.0 / 5.0
+            return 9.0 / 5.0 / TEMP_DEGF_PER_LSB
         return TEMP_LSB_PER_C
 
     @property
@@ -257,7 +261,7 @@ class UnitScales:
 
     def temperature_c(self, raw: int) -> float:
         if self.unit_sel & UNIT_TEMP_F:
-            return (raw / TEMP_LSB_PER_F - 32.0) * 5.0 / 9.0
+            return (raw * TEMP_DEGF_PER_LSB - 32.0) * 5.0 / 9.0
         return raw / TEMP_LSB_PER_C
 
 

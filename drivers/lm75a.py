@@ -32,6 +32,8 @@ above Tos does not trip OS, at the cost of one extra conversion period of latenc
 The LM75A has no data-ready flag: the Temp register always holds the last finished
 conversion. So that a sample is not the same conversion read twice, a poll reads Temp only
 when ``conversion_period_s`` has passed since the last read, and returns None otherwise.
+The first read after (re)configuration also waits one period, so the 0x0000 a chip holds
+before its first conversion after power-on or a reset is never reported as 0 degC.
 
 Config re-check: Conf, Tos and Thyst are read back and compared with what was written. The
 default fault queue (2) makes Conf differ from its POR value 0x00, so a silent reset is
@@ -228,7 +230,12 @@ class Lm75a(Driver):
     def _step(self, t_ns: int) -> Lm75aSample | None:
         if self.shutdown:
             return None
-        if self._next_read_ns is not None and t_ns < self._next_read_ns:
+        if self._next_read_ns is None:
+            # first read one conversion after (re)configuration: Temp may still hold the
+            # 0x0000 of a chip that has not finished its first conversion
+            self._next_read_ns = t_ns + self.min_interval_ns
+            return None
+        if t_ns < self._next_read_ns:
             return None
         word = self.regmap.read("temp")
         self._next_read_ns = t_ns + self.min_interval_ns

@@ -6,7 +6,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Protocol
 
-from hal.errors import DeviceNotFoundError, NackError
+from hal.errors import BusTimeoutError, DeviceNotFoundError, NackError
 from hal.gpio import EdgeEvent
 from hal.i2c import I2cMsg
 
@@ -150,3 +150,12 @@ class SimSerialPort:
     def write(self, data: bytes) -> None:
         if self.on_write is not None:
             self.on_write(bytes(data))
+
+    def request(self, data: bytes, reply_len_hint: int, timeout_ns: int) -> bytes:
+        """Write and collect the reply. The model answers within the same simulated instant
+        (its UART time is far below a scheduler tick), so nothing back means a timeout."""
+        self.write(data)
+        reply = self.read_available()
+        if not reply:
+            raise BusTimeoutError(f"{self.name}: no reply within {timeout_ns / 1e6:.0f} ms")
+        return reply

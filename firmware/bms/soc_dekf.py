@@ -62,13 +62,18 @@ class DekfConfig:
     v_rc_std0_v: float = 0.01
     # -- noise
     meas_noise_v: float = 3.0e-3
-    #: unmodelled resistance (RC structure, tau spread): adds (this * i)^2 to the state
-    #: filter's measurement variance, so heavy current does not push SOC around
+    #: unmodelled resistance (RC structure, tau spread): adds (this * i_env)^2 to the state
+    #: filter's measurement variance, i_env being |i| with a fast rise and an exponential
+    #: decay, so heavy current and the relaxation after it do not push SOC around
     model_error_ohm: float = 1.0e-4
+    model_error_decay_s: float = 30.0
     #: also add the parameter uncertainty seen through the output, H_theta P_theta H_theta^T
     param_uncertainty_in_state: bool = True
     #: transients are modelled worst: adds (this * (i_k - i_{k-1}))^2 as well
     transient_error_ohm: float = 5.0e-4
+    #: no parameter measurement update while |i| is below this: at rest the sensor noise
+    #: alone would read as "voltage does not follow current" and drag R0 towards 0
+    param_update_min_current_a: float = 2.0
     current_noise_a: float = 0.5
     soc_random_walk_per_sqrt_s: float = 2.0e-6
     v_rc_random_walk_v_per_sqrt_s: float = 2.0e-4
@@ -138,6 +143,7 @@ class SocDekf:
         self._dt_cache = -1.0
         self._diag = np.arange(nx)
         self._i_last = 0.0
+        self._i_env = 0.0
         self.innovation_v = np.zeros(n)
         self.predicted_v = np.zeros(n)
         self.steps = 0
@@ -194,11 +200,11 @@ class SocDekf:
         cfg = self.config
         v_meas = np.asarray(cell_voltages_v, dtype=float)
         extra = np.asarray(extra_current_a, dtype=float)
-        i = np.broadcast_to(float(current_a) + extra, (self.n_cells,))
-        if mean_current_a is None:
-            i_prop = i
-        else:
-            i_prop = np.broadcast_to(float(mean_current_a) + extra, (self.n_cells,))
+        i_now = float(current_a)
+        i = np.broadcast_to(i_now + extra, (self.n_cells,))
+        i_prop = i if mean_current_a is None else np.broadcast_to(
+            float(mean_current_a) + extra, (self.n_cells,)
+        )
         di = float(current_a) - self._i_last
         self._i_last = float(current_a)
         a = self._transition(dt_s)
@@ -244,7 +250,9 @@ class SocDekf:
         h[:, 0] = slope
         h[:, 1:] = -1.0
         r_meas = cfg.meas_noise_v**2
-        r_state = r_meas + (cfg.model_error_ohm * i) ** 2 + (cfg.transient_error_ohm * di) ** 2
+        self._i_env = max(abs(i_now), self._i_env * np.exp(-dt_s / cfg.model_error_decay_s))
+        r_state = r_meas + (cfg.model_error_ohm * self._i_env) ** 2
+        r_state = r_state + (cfg.transient_error_ohm * di) ** 2
         if cfg.estimate_params:
             # total derivative of the output wrt theta, at the prior
             h_th = np.matmul(h[:, None, :], dxd)[:, 0, :]
@@ -267,6 +275,8 @@ class SocDekf:
         if cfg.estimate_params:
             s_th = var_th + r_meas
             k_th = pht / s_th[:, None]
+            if abs(i_now) < cfg.param_update_min_current_a:
+                k_th[:] = 0.0
             th += k_th * e[:, None]
             pth -= k_th[:, :, None] * pht[:, None, :]
             pth += np.swapaxes(pth, 1, 2)

@@ -72,6 +72,10 @@ class Node:
         self.hung = False
         self.crashed: str | None = None
         self.tasks: list[Task] = []
+        #: every fault this node declared: (t_ns, reason, detail)
+        self.fault_events: list[tuple[int, str, int]] = []
+        self._active_emergencies: dict[str, int] = {}
+        self._emcy_counter = 0
 
     # setup --------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -79,9 +83,40 @@ class Node:
         self.tasks = sorted(self.rate_table(), key=lambda t: PHASES.index(t.phase))
         if self.heartbeat_message:
             self.tasks.append(Task("heartbeat", 10, 200, self._send_heartbeat, "tx"))
+        if self.emergency_message in self.dict.by_name:
+            self.tasks.append(Task("emergency_repeat", 10, 200, self._repeat_emergencies, "tx"))
 
     def rate_table(self) -> list[Task]:
         return []
+
+    # faults -------------------------------------------------------------------------------
+    @property
+    def emergency_message(self) -> str:
+        return f"EMCY_{self.name.upper()}"
+
+    def raise_emergency(self, reason: str, detail: int, t_ns: int) -> None:
+        """Declare a fault: an emergency frame goes out this tick and every 100 ms while
+        the fault stays active. Each reason is recorded once per activation."""
+        if reason in self._active_emergencies:
+            return
+        self.fault_events.append((t_ns, reason, int(detail)))
+        self._active_emergencies[reason] = int(detail)
+        self.log.warning("%s: emergency %s (detail %d) at %.3f s", self.name, reason, detail,
+                         t_ns * 1e-9)
+        self._send_emergency(reason, int(detail))
+
+    def clear_emergency(self, reason: str) -> None:
+        self._active_emergencies.pop(reason, None)
+
+    def _send_emergency(self, reason: str, detail: int) -> None:
+        self._emcy_counter = (self._emcy_counter + 1) & 0xFF
+        self.send(self.emergency_message, {
+            "reason": self.dict.code(self.emergency_message, "reason", reason),
+            "detail": max(0, min(detail, 0xFFFF)), "counter": self._emcy_counter})
+
+    def _repeat_emergencies(self, t_ns: int) -> None:
+        for reason, detail in self._active_emergencies.items():
+            self._send_emergency(reason, detail)
 
     def probe_devices(self) -> dict[str, bool]:
         """Identify every device; a missing one is reported, never fatal."""

@@ -416,7 +416,8 @@ class Bno055Model(RegisterFileModel):
         put(0x28, lia, acc_lsb, fusion)
         put(0x2E, grav, acc_lsb, fusion)
         temp_c = self.truth("temperature_c", float(getattr(self.world.env, self.temp_source)))
-        temp_raw = round((temp_c * 9 / 5 + 32) * 2) if unit & 0x10 else round(temp_c)
+        # degF: 1 LSB = 2 degF (UNVERIFIED, see the driver)
+        temp_raw = round((temp_c * 9 / 5 + 32) / 2) if unit & 0x10 else round(temp_c)
         r[0x34] = max(-128, min(127, temp_raw)) & 0xFF
 
     # UART face ----------------------------------------------------------------------------

@@ -92,7 +92,7 @@ class Lm75aModel(DeviceModel):
     def reset_registers(self) -> None:
         self.regs = {PTR_TEMP: 0x0000, PTR_CONF: POR_CONF, PTR_THYST: POR_THYST, PTR_TOS: POR_TOS}
         self._pointer = PTR_TEMP
-        self.os_active = False
+        self._os = False
         self._queue = 0
         self._int_wait_high = True  # interrupt mode: next event is "above Tos"
         self._next_end_ns: int | None = self.t_ns + self._period_ns()
@@ -106,6 +106,12 @@ class Lm75aModel(DeviceModel):
 
     def _period_ns(self) -> int:
         return int(self.period_s * 1e9 * self.faults.slow_factor)
+
+    @property
+    def os_active(self) -> bool:
+        """Logical OS state (True = over-temperature asserted), brought up to now."""
+        self.refresh()
+        return self._os
 
     @property
     def os_pin_high(self) -> bool:
@@ -138,16 +144,16 @@ class Lm75aModel(DeviceModel):
         if conf & CONF_OS_COMP_INT:  # interrupt mode
             hit = above if self._int_wait_high else below
         else:  # comparator mode
-            hit = below if self.os_active else above
+            hit = below if self._os else above
         self._queue = self._queue + 1 if hit else 0
         if self._queue < need:
             return
         self._queue = 0
         if conf & CONF_OS_COMP_INT:
-            self.os_active = True
+            self._os = True
             self._int_wait_high = not self._int_wait_high
         else:
-            self.os_active = not self.os_active
+            self._os = not self._os
 
     # register access -----------------------------------------------------------------------
     def _read(self, ptr: int, length: int) -> bytes:
@@ -156,7 +162,7 @@ class Lm75aModel(DeviceModel):
         self.refresh()
         value = self.regs[ptr]
         if self.regs[PTR_CONF] & CONF_OS_COMP_INT:
-            self.os_active = False  # interrupt mode: any read clears OS [SF §4 model choice]
+            self._os = False  # interrupt mode: any read clears OS [SF §4 model choice]
         self.access_log.append((self.t_ns, "r", ptr, value))
         return value.to_bytes(REG_WIDTH[ptr], "big")[:length]
 
@@ -174,7 +180,7 @@ class Lm75aModel(DeviceModel):
             old = self.regs[PTR_CONF]
             self.regs[PTR_CONF] = value
             if (old ^ value) & CONF_OS_COMP_INT:
-                self.os_active, self._queue, self._int_wait_high = False, 0, True
+                self._os, self._queue, self._int_wait_high = False, 0, True
             if value & CONF_SHUTDOWN:
                 self._next_end_ns = None
             elif old & CONF_SHUTDOWN or self._next_end_ns is None:

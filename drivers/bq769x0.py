@@ -1,0 +1,753 @@
+"""TI BQ769x0 battery monitor/protector (BQ76920, BQ76930, BQ76940), over I2C with CRC-8.
+
+Sources (facts restated, no code copied):
+- [BQ-DS]   TI SLUSBK2I, BQ76920/30/40 datasheet (Oct 2013, rev. Mar 2022), via
+  ``reference/bms_facts.md`` §1 and ``reference/sensor_facts.md`` §12.
+- [E2E-752518] CRC vectors: write 10 05 40 -> CRC 0x24, read 11 40 -> CRC 0x85.
+- [E2E-838739] ADC gain/offset worked example and the OV/UV trip encoding steps.
+- [E2E-975509] 16-bit pack voltage formula quoted from [BQ-DS] §8.3.1.1.6.
+- [E2E-985977] 13-cell BQ76940: VC9-VC8 and VC14-VC13 shorted (CB9/CB14 unused); CBx bits
+  map to physical inputs; balancing runs at ~70 % duty.
+- [E2E-1012375] thermistor: V_TSx = ADC x 382 uV/LSB, R_TS = 10k x V_TSx / (3.3 - V_TSx).
+- [E2E-1100450] a write with a wrong CRC byte fails on the host ("Write failed"), i.e. the
+  chip NACKs it (inferred).
+
+What the driver does
+- Every register access goes through ``hal.regmap.PerByteCrc8Framing`` (param ``crc``,
+  default True: CRC is a factory option that cannot be turned off on CRC parts). A read
+  whose CRC does not match raises ``CrcError``; the driver retries it up to
+  ``crc_retries`` (default 3) times and counts every bad frame in ``crc_errors``. When all
+  attempts fail the step fails (``health.errors``/``stale``), the node keeps running.
+- Probe: the chip has no ID register. CC_CFG must be written 0x19 [BQ-DS]: the probe writes
+  it and reads it back (mismatch -> ``WrongDeviceError``), then reads the factory ADC gain
+  and offset (ADCGAIN1[3:2], ADCGAIN2[7:5] -> 365..396 uV/LSB; ADCOFFSET signed mV) and
+  rejects all-0x00 / all-0xFF trim bytes as implausible (floating bus or an untrimmed part).
+- Configure: protection (PROTECT1-3, OV_TRIP/UV_TRIP from volts with the chip's own gain and
+  offset), ADC_EN + TEMP_SEL, CC_EN continuous, FETs as last commanded, balancing as last
+  requested. ``check_config`` compares CC_CFG, PROTECT1-3, OV/UV_TRIP, SYS_CTRL1
+  (ADC_EN|TEMP_SEL) and SYS_CTRL2 (DELAY_DIS|CC_EN|CC_ONESHOT): a mismatch is a silent reset,
+  counted and re-initialised.
+- Poll at 4 Hz (``default_rate_hz``): the chip's scheduler converts every cell, BAT and TS
+  every 250 ms and the coulomb counter integrates over 250 ms [bms_facts §1]; polling
+  faster only re-reads the previous conversion. Each step reads SYS_STAT, the coulomb counter
+  only when CC_READY is set, the VCx block, BAT and the TS block, then writes 1 to exactly
+  the SYS_STAT bits it handled (CC_READY and the fault bits it reported), so a bit that
+  rises between the read and the write is never lost.
+- Faults: OCD, SCD, OV, UV, OVRD_ALERT, DEVICE_XREADY decoded into ``sample.faults`` and
+  counted in ``fault_counts``. The chip opens the FETs itself on OV (CHG) and UV/OCD/SCD
+  (DSG); the driver then takes the chip's FET state as the commanded one, so a later re-init
+  after a silent reset does not re-close a FET the protection opened. The application
+  re-closes FETs with ``set_fets``. DEVICE_XREADY (internal fault) clears all CELLBAL bits
+  [E2E-878519 via bms_facts §1]: the driver clears the flag, then re-applies balancing.
+- ALERT: the chip raises ALERT with any SYS_STAT bit; a node with the ALERT GPIO calls
+  ``on_alert(t_ns)`` and the next poll collects at once. Without the GPIO the 4 Hz poll of
+  SYS_STAT is the fallback.
+- Stuck: with CC_EN on, CC_READY must come every 250 ms whatever the physics. No CC_READY
+  for ``cc_timeout_polls`` collections (default 8, 2 s) sets ``health.stuck`` (the chip's
+  scheduler has stopped); identical cell frames alone are not a fault (a resting pack with a
+  quiet ADC legitimately repeats), so the frame comparison is off unless ``stuck_frames`` > 0.
+
+UNVERIFIED assumptions (all configurable)
+- ``cc_sign`` = -1: CC counts are negative for discharge (LibreSolar treats positive CC as
+  charge); ``current_a`` in the sample is + = discharge either way.
+- ``bat_offset_cells``: the "#Cells" in V_BAT = 4 x GAIN x ADC + #Cells x OFFSET; default the
+  cells in use (E2E-975509's own numbers fit 14 for a 14-cell pack, the poster argued 15).
+- ``cell_inputs``: default wiring for fewer cells than inputs. Cells are spread over the
+  groups of 5, the lower groups taking the remainder (13 on a BQ76940 -> 5, 4, 4 as in
+  E2E-985977); in a group with 4 cells input 4 of the group (VC4-VC3, VC9-VC8, VC14-VC13)
+  is shorted [E2E-985977, E2E-975509]; with 3 cells inputs 3 and 4 are shorted (the top
+  input of each group is always used). At least 3 cells per group.
+- Thermistor: 382 uV/LSB, 10 kOhm pull-up to 3.3 V [E2E-1012375]; the NTC is a beta model
+  (``ntc_r25_ohm`` 10 k, ``ntc_beta`` 3435 K). Die temperature (TEMP_SEL = 0):
+  T = 25 - (V - ``die_v25_v`` 1.200) / ``die_slope_v_per_c`` 0.0042.
+- Reading a VCx/TS register a smaller variant does not have is not done (the driver's
+  register map only holds the variant's registers).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from drivers.base import Driver, DriverError
+from hal.errors import CrcError, WrongDeviceError
+from hal.regmap import PerByteCrc8Framing, Reg, RegisterMap, RegisterTransport, register_transport
+
+# --- registers [bms_facts §1: BQ-DS §8.5, LibreSolar/NuttX register headers] ---------------
+SYS_STAT = 0x00
+CELLBAL1 = 0x01
+SYS_CTRL1 = 0x04
+SYS_CTRL2 = 0x05
+PROTECT1 = 0x06
+PROTECT2 = 0x07
+PROTECT3 = 0x08
+OV_TRIP = 0x09
+UV_TRIP = 0x0A
+CC_CFG = 0x0B
+VC1_HI = 0x0C
+BAT_HI = 0x2A
+TS1_HI = 0x2C
+CC_HI = 0x32
+ADCGAIN1 = 0x50
+ADCOFFSET = 0x51
+ADCGAIN2 = 0x59
+
+CC_CFG_VALUE = 0x19  # "CC_CFG must be written 0x19" [bms_facts §1]
+
+# SYS_STAT bits, cleared by writing 1 [bms_facts §1]
+CC_READY = 0x80
+DEVICE_XREADY = 0x20
+OVRD_ALERT = 0x10
+UV = 0x08
+OV = 0x04
+SCD = 0x02
+OCD = 0x01
+FAULT_BITS: dict[str, int] = {
+    "OCD": OCD, "SCD": SCD, "OV": OV, "UV": UV, "OVRD_ALERT": OVRD_ALERT,
+    "DEVICE_XREADY": DEVICE_XREADY,
+}
+FAULT_MASK = OCD | SCD | OV | UV | OVRD_ALERT | DEVICE_XREADY
+PROTECTION_MASK = OCD | SCD | OV | UV  # the chip opens a FET on these
+
+# SYS_CTRL1 / SYS_CTRL2 bits [bms_facts §1]
+LOAD_PRESENT = 0x80
+ADC_EN = 0x10
+TEMP_SEL = 0x08
+SHUT_A = 0x02
+SHUT_B = 0x01
+DELAY_DIS = 0x80
+CC_EN = 0x40
+CC_ONESHOT = 0x20
+DSG_ON = 0x02
+CHG_ON = 0x01
+
+# config bits compared by check_config (reserved / read-only / self-changing bits masked)
+CONFIG_MASKS: dict[str, int] = {
+    "SYS_CTRL1": ADC_EN | TEMP_SEL,
+    "SYS_CTRL2": DELAY_DIS | CC_EN | CC_ONESHOT,
+    "PROTECT1": 0x9F, "PROTECT2": 0x7F, "PROTECT3": 0xF0,
+    "OV_TRIP": 0xFF, "UV_TRIP": 0xFF, "CC_CFG": 0x3F,
+}
+
+# --- scales [bms_facts §1] ---------------------------------------------------------------
+GAIN_BASE_UV = 365  # GAIN = 365 uV/LSB + 5-bit trim code
+CC_LSB_V = 8.44e-6  # coulomb counter, signed 16-bit
+ADC_PERIOD_NS = 250_000_000  # scheduler: cells/BAT/TS and one CC reading every 250 ms
+VC_MASK = 0x3FFF  # 14-bit cell ADC
+TS_MASK = 0x3FFF  # 14-bit TS ADC
+
+# protection tables [bms_facts §1]
+SCD_MV: dict[int, tuple[int, ...]] = {
+    0: (22, 33, 44, 56, 67, 78, 89, 100),
+    1: (44, 67, 89, 111, 133, 155, 178, 200),
+}
+SCD_DELAY_US: tuple[int, ...] = (70, 100, 200, 400)
+OCD_MV: dict[int, tuple[int, ...]] = {
+    0: (8, 11, 14, 17, 19, 22, 25, 28, 31, 33, 36, 39, 42, 44, 47, 50),
+    1: (17, 22, 28, 33, 39, 44, 50, 56, 61, 67, 72, 78, 83, 89, 94, 100),
+}
+OCD_DELAY_MS: tuple[int, ...] = (8, 20, 40, 80, 160, 320, 640, 1280)
+OV_DELAY_S: tuple[int, ...] = (1, 2, 4, 8)
+UV_DELAY_S: tuple[int, ...] = (1, 4, 8, 16)
+
+
+@dataclass(frozen=True, slots=True)
+class Variant:
+    """One member of the family: cell inputs (groups of 5), CELLBAL registers, TS inputs."""
+
+    compatible: str
+    inputs: int
+    ts: int
+
+    @property
+    def groups(self) -> int:
+        return self.inputs // 5
+
+
+VARIANTS: dict[str, Variant] = {
+    "ti,bq76920": Variant("ti,bq76920", inputs=5, ts=1),
+    "ti,bq76930": Variant("ti,bq76930", inputs=10, ts=2),
+    "ti,bq76940": Variant("ti,bq76940", inputs=15, ts=3),
+}
+
+
+def variant_for(key: str) -> Variant:
+    """Look up a variant by compatible ("ti,bq76940") or part name ("bq76940")."""
+    k = key.lower()
+    if not k.startswith("ti,"):
+        k = "ti," + k
+    try:
+        return VARIANTS[k]
+    except KeyError:
+        raise DriverError(f"unknown BQ769x0 variant {key!r}; know {sorted(VARIANTS)}") from None
+
+
+# --- conversions ---------------------------------------------------------------------------
+def gain_uv_from_regs(adcgain1: int, adcgain2: int) -> int:
+    """GAIN in uV/LSB: 365 + code, code[4:3] = ADCGAIN1[3:2], code[2:0] = ADCGAIN2[7:5]
+    [bms_facts §1; E2E-838739: 0b00000101, 0b10000010 -> 377]."""
+    code = (((adcgain1 >> 2) & 0x03) << 3) | ((adcgain2 >> 5) & 0x07)
+    return GAIN_BASE_UV + code
+
+
+def offset_mv_from_reg(adcoffset: int) -> int:
+    """ADCOFFSET is a signed 8-bit value in mV [bms_facts §1]."""
+    return adcoffset - 256 if adcoffset & 0x80 else adcoffset
+
+
+def cell_voltage_v(adc: int, gain_uv: int, offset_mv: int) -> float:
+    """V = GAIN x ADC(14-bit) + OFFSET [bms_facts §1]."""
+    return ((adc & VC_MASK) * gain_uv + offset_mv * 1000) / 1e6
+
+
+def pack_voltage_v(adc: int, gain_uv: int, offset_mv: int, n_offset_cells: int) -> float:
+    """V_BAT = 4 x GAIN x ADC(16-bit) + #cells x OFFSET [bms_facts §1, E2E-975509]."""
+    return (4 * gain_uv * (adc & 0xFFFF) + n_offset_cells * offset_mv * 1000) / 1e6
+
+
+def ov_trip_code(ov_v: float, gain_uv: int, offset_mv: int) -> int:
+    """OV_T = ((OV - OFFSET)/GAIN >> 4) & 0xFF; the full 14-bit threshold is 10-OV_T-1000,
+    so the ADC value must have bits 13:12 = 10 [bms_facts §1, E2E-838739]."""
+    adc = int((round(ov_v * 1e6) - offset_mv * 1000) // gain_uv)
+    if adc >> 12 != 0b10:
+        raise ValueError(f"OV trip {ov_v} V outside the OV_TRIP range "
+                         f"({ov_trip_v(0, gain_uv, offset_mv):.3f}.."
+                         f"{ov_trip_v(0xFF, gain_uv, offset_mv):.3f} V)")
+    return (adc >> 4) & 0xFF
+
+
+def ov_trip_v(code: int, gain_uv: int, offset_mv: int) -> float:
+    return cell_voltage_v(0x2008 | (code & 0xFF) << 4, gain_uv, offset_mv)
+
+
+def uv_trip_code(uv_v: float, gain_uv: int, offset_mv: int) -> int:
+    """UV_T: the full 14-bit threshold is 01-UV_T-0000 [bms_facts §1]."""
+    adc = int((round(uv_v * 1e6) - offset_mv * 1000) // gain_uv)
+    if adc >> 12 != 0b01:
+        raise ValueError(f"UV trip {uv_v} V outside the UV_TRIP range "
+                         f"({uv_trip_v(0, gain_uv, offset_mv):.3f}.."
+                         f"{uv_trip_v(0xFF, gain_uv, offset_mv):.3f} V)")
+    return (adc >> 4) & 0xFF
+
+
+def uv_trip_v(code: int, gain_uv: int, offset_mv: int) -> float:
+    return cell_voltage_v(0x1000 | (code & 0xFF) << 4, gain_uv, offset_mv)
+
+
+def at_or_below(table: Sequence[float], value: float) -> int | None:
+    """Index of the largest entry <= value (tables are ascending), None if all are above."""
+    best = None
+    for i, entry in enumerate(table):
+        if entry <= value + 1e-9:
+            best = i
+    return best
+
+
+def choose_current_protection(scd_mv: float, ocd_mv: float,
+                              rsns: int | None = None) -> tuple[int, int, int]:
+    """(RSNS, SCD index, OCD index): for each allowed RSNS take the table entries at or below
+    the requested sense voltages, then the RSNS with the smaller total relative shortfall
+    (RSNS is shared by SCD and OCD). Raises ValueError when nothing fits."""
+    options = []
+    for r in (0, 1) if rsns is None else (int(rsns),):
+        si, oi = at_or_below(SCD_MV[r], scd_mv), at_or_below(OCD_MV[r], ocd_mv)
+        if si is None or oi is None:
+            continue
+        err = (scd_mv - SCD_MV[r][si]) / scd_mv + (ocd_mv - OCD_MV[r][oi]) / ocd_mv
+        options.append((err, r, si, oi))
+    if not options:
+        raise ValueError(f"no SCD/OCD table entry at or below SCD {scd_mv:.1f} mV, "
+                         f"OCD {ocd_mv:.1f} mV (RSNS {rsns})")
+    _, r, si, oi = min(options)
+    return r, si, oi
+
+
+def _delay_index(table: Sequence[int], value: float, what: str) -> int:
+    i = at_or_below(table, value)
+    if i is None:
+        raise ValueError(f"{what} {value} below the shortest delay {table[0]}")
+    return i
+
+
+def default_cell_inputs(variant: Variant, cells: int) -> tuple[int, ...]:
+    """1-based VC inputs holding a cell, for ``cells`` cells (UNVERIFIED wiring, see module
+    docstring): lower groups take the remainder; within a group of k cells the inputs used
+    are 1..k-1 of the group plus its top input."""
+    g = variant.groups
+    if not 3 * g <= cells <= variant.inputs:
+        raise ValueError(f"{variant.compatible}: {cells} cells, need {3 * g}..{variant.inputs}")
+    base, extra = divmod(cells, g)
+    out: list[int] = []
+    for grp in range(g):
+        k = base + (1 if grp < extra else 0)
+        first = 5 * grp + 1
+        out += [first + i for i in range(k - 1)] + [first + 4]
+    return tuple(out)
+
+
+def balance_mask_problem(mask: int, variant: Variant,
+                         cell_inputs: Iterable[int] | None = None) -> str | None:
+    """Why ``mask`` (bit n-1 = CBn = input n) may not be applied, or None when it may.
+
+    Adjacent cells within one group of 5 must not balance together [bms_facts §1]; bits
+    beyond the variant or on shorted (unused) inputs are refused too.
+    """
+    if mask < 0 or mask >> variant.inputs:
+        return f"mask 0x{mask:X} has bits beyond CB{variant.inputs}"
+    if cell_inputs is not None:
+        used = 0
+        for inp in cell_inputs:
+            used |= 1 << (inp - 1)
+        if mask & ~used:
+            bad = [i + 1 for i in range(variant.inputs) if (mask & ~used) >> i & 1]
+            return f"inputs {bad} hold no cell (shorted)"
+    for grp in range(variant.groups):
+        bits = (mask >> (5 * grp)) & 0x1F
+        if bits & (bits >> 1):
+            return f"adjacent cells in group {grp + 1} (CELLBAL{grp + 1} = 0b{bits:05b})"
+    return None
+
+
+@dataclass(frozen=True, slots=True)
+class TempModel:
+    """TS conversion: thermistor on the internal pull-up, or the die sensor (TEMP_SEL = 0)."""
+
+    lsb_v: float = 382e-6  # [E2E-1012375]
+    pullup_ohm: float = 10_000.0  # [E2E-1012375]
+    vref_v: float = 3.3  # [E2E-1012375]
+    r25_ohm: float = 10_000.0  # UNVERIFIED: the board's NTC
+    beta_k: float = 3435.0  # UNVERIFIED: the board's NTC
+    t25_c: float = 25.0
+    die_v25_v: float = 1.200  # UNVERIFIED
+    die_slope_v_per_c: float = 0.0042  # UNVERIFIED
+
+    @staticmethod
+    def from_params(p: dict[str, Any]) -> TempModel:
+        d = TempModel()
+        return TempModel(
+            lsb_v=float(p.get("ts_lsb_v", d.lsb_v)),
+            pullup_ohm=float(p.get("ts_pullup_ohm", d.pullup_ohm)),
+            vref_v=float(p.get("ts_vref_v", d.vref_v)),
+            r25_ohm=float(p.get("ntc_r25_ohm", d.r25_ohm)),
+            beta_k=float(p.get("ntc_beta", d.beta_k)),
+            t25_c=float(p.get("ntc_t25_c", d.t25_c)),
+            die_v25_v=float(p.get("die_v25_v", d.die_v25_v)),
+            die_slope_v_per_c=float(p.get("die_slope_v_per_c", d.die_slope_v_per_c)),
+        )
+
+    def ntc_c(self, adc: int) -> float:
+        """R_TS = R_pu x V / (Vref - V) [E2E-1012375], then the beta equation."""
+        v = (adc & TS_MASK) * self.lsb_v
+        if v <= 0.0 or v >= self.vref_v:
+            return math.nan  # shorted or open thermistor
+        r = self.pullup_ohm * v / (self.vref_v - v)
+        inv_t = 1.0 / (self.t25_c + 273.15) + math.log(r / self.r25_ohm) / self.beta_k
+        return 1.0 / inv_t - 273.15
+
+    def ntc_adc(self, temp_c: float) -> int:
+        """Inverse of ``ntc_c`` (used by the model)."""
+        r = self.r25_ohm * math.exp(self.beta_k * (1.0 / (temp_c + 273.15)
+                                                   - 1.0 / (self.t25_c + 273.15)))
+        v = self.vref_v * r / (self.pullup_ohm + r)
+        return max(0, min(TS_MASK, round(v / self.lsb_v)))
+
+    def die_c(self, adc: int) -> float:
+        v = (adc & TS_MASK) * self.lsb_v
+        return 25.0 - (v - self.die_v25_v) / self.die_slope_v_per_c
+
+    def die_adc(self, temp_c: float) -> int:
+        v = self.die_v25_v - (temp_c - 25.0) * self.die_slope_v_per_c
+        return max(0, min(TS_MASK, round(v / self.lsb_v)))
+
+    def ntc_step_c(self, lo_c: float = -40.0, hi_c: float = 85.0) -> float:
+        """Largest temperature step of one TS LSB over [lo_c, hi_c] (for ``resolution``)."""
+        worst = 0.0
+        for i in range(126):
+            t = lo_c + (hi_c - lo_c) * i / 125
+            a = self.ntc_adc(t)
+            worst = max(worst, abs(self.ntc_c(a) - self.ntc_c(a + 1)),
+                        abs(self.ntc_c(a) - self.ntc_c(a - 1)))
+        return worst
+
+
+def registers(variant: Variant) -> tuple[Reg, ...]:
+    """The variant's register map [bms_facts §1]; multi-byte values are HI byte first."""
+    return (
+        Reg("SYS_STAT", SYS_STAT, volatile=True),
+        *(Reg(f"CELLBAL{i + 1}", CELLBAL1 + i) for i in range(variant.groups)),
+        Reg("SYS_CTRL1", SYS_CTRL1, volatile=True),  # LOAD_PRESENT is set by the chip
+        Reg("SYS_CTRL2", SYS_CTRL2, volatile=True),  # protection clears CHG_ON/DSG_ON
+        Reg("PROTECT1", PROTECT1),
+        Reg("PROTECT2", PROTECT2),
+        Reg("PROTECT3", PROTECT3),
+        Reg("OV_TRIP", OV_TRIP),
+        Reg("UV_TRIP", UV_TRIP),
+        Reg("CC_CFG", CC_CFG),
+        *(Reg(f"VC{i + 1}", VC1_HI + 2 * i, width=2, access="r", volatile=True)
+          for i in range(variant.inputs)),
+        Reg("BAT", BAT_HI, width=2, access="r", volatile=True),
+        *(Reg(f"TS{i + 1}", TS1_HI + 2 * i, width=2, access="r", volatile=True)
+          for i in range(variant.ts)),
+        Reg("CC", CC_HI, width=2, access="r", volatile=True, signed=True),
+        Reg("ADCGAIN1", ADCGAIN1, access="r"),
+        Reg("ADCOFFSET", ADCOFFSET, access="r", signed=True),
+        Reg("ADCGAIN2", ADCGAIN2, access="r"),
+    )
+
+
+_CELL_Q = re.compile(r"cell(\d+)_v")
+_TS_Q = re.compile(r"ts(\d+)_c")
+
+
+@dataclass(frozen=True, slots=True)
+class Bq769x0Sample:
+    """One 250 ms conversion. ``cell_v`` holds only the cells in use (index 0 = cell 1,
+    the bottom cell), ``current_a`` is + = discharge and None until the first CC reading,
+    ``temps_c`` one value per TS input (thermistor or die). ``cellN_v`` / ``tsN_c`` read
+    single entries (1-based)."""
+
+    t_ns: int
+    cell_v: tuple[float, ...]
+    pack_v: float
+    current_a: float | None
+    temps_c: tuple[float, ...]
+    sys_stat: int
+    faults: frozenset[str]
+    chg_on: bool
+    dsg_on: bool
+
+    def __getattr__(self, name: str) -> float:
+        m = _CELL_Q.fullmatch(name)
+        if m and 1 <= int(m.group(1)) <= len(self.cell_v):
+            return self.cell_v[int(m.group(1)) - 1]
+        m = _TS_Q.fullmatch(name)
+        if m and 1 <= int(m.group(1)) <= len(self.temps_c):
+            return self.temps_c[int(m.group(1)) - 1]
+        raise AttributeError(name)
+
+
+class _CrcRetryTransport:
+    """Retries reads whose CRC failed, counting each bad frame on the driver."""
+
+    def __init__(self, inner: RegisterTransport, retries: int, owner: Bq769x0) -> None:
+        self.inner = inner
+        self.retries = retries
+        self.owner = owner
+
+    def read(self, addr: int, length: int) -> bytes:
+        for attempt in range(self.retries + 1):
+            try:
+                return self.inner.read(addr, length)
+            except CrcError:
+                self.owner.crc_errors += 1
+                if attempt == self.retries:
+                    raise
+        raise AssertionError("unreachable")
+
+    def write(self, addr: int, data: bytes) -> None:
+        self.inner.write(addr, data)
+
+
+class Bq769x0(Driver):
+    """The family driver; ``Bq76920``/``Bq76930``/``Bq76940`` fix the variant.
+
+    Params (board file): ``variant`` (only on this base class), ``cells``, ``cell_inputs``,
+    ``crc`` (True), ``crc_retries`` (3), ``rsense_ohm`` (0.001), ``cc_sign`` (-1),
+    ``ov_v`` (3.65), ``ov_delay_s`` (2), ``uv_v`` (2.5), ``uv_delay_s`` (4), ``ocd_a`` (40),
+    ``ocd_delay_ms`` (320), ``scd_a`` (100), ``scd_delay_us`` (200), ``rsns`` (auto),
+    ``delay_dis`` (False), ``temp_source`` ("external" | "die"), thermistor/die params of
+    ``TempModel``, ``bat_offset_cells``, ``fets_on_start`` (False), ``cc_timeout_polls`` (8),
+    ``stuck_frames`` (0 = off).
+    """
+
+    compatible: ClassVar[tuple[str, ...]] = ()
+    VARIANT: ClassVar[str | None] = None
+    default_rate_hz: ClassVar[float] = 4.0  # one conversion per 250 ms [bms_facts §1]
+
+    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+        super().__init__(name, handle, params)
+        p = self.params
+        key = p.get("variant", self.VARIANT)
+        if key is None:
+            raise DriverError(f"{name}: BQ769x0 needs a variant (bq76920/30/40)")
+        self.variant = variant_for(str(key))
+        if (self.VARIANT is not None
+                and self.variant.compatible != variant_for(self.VARIANT).compatible):
+            raise DriverError(f"{name}: variant {key} does not match {self.VARIANT}")
+        v = self.variant
+        self.cells = int(p.get("cells", v.inputs))
+        try:
+            inputs = p.get("cell_inputs")
+            self.cell_inputs = (tuple(int(i) for i in inputs) if inputs is not None
+                                else default_cell_inputs(v, self.cells))
+        except ValueError as exc:
+            raise DriverError(f"{name}: {exc}") from None
+        if (len(self.cell_inputs) != self.cells or len(set(self.cell_inputs)) != self.cells
+                or not all(1 <= i <= v.inputs for i in self.cell_inputs)):
+            raise DriverError(f"{name}: cell_inputs {self.cell_inputs} must be {self.cells} "
+                              f"distinct inputs in 1..{v.inputs}")
+        self.cell_inputs = tuple(sorted(self.cell_inputs))
+        self.crc = bool(p.get("crc", True))
+        self.crc_retries = int(p.get("crc_retries", 3))
+        self.rsense_ohm = float(p.get("rsense_ohm", 0.001))
+        if self.rsense_ohm <= 0:
+            raise DriverError(f"{name}: rsense_ohm must be > 0")
+        self.cc_sign = -1 if int(p.get("cc_sign", -1)) < 0 else 1
+        self.bat_offset_cells = int(p.get("bat_offset_cells", self.cells))
+        self.temp_source = str(p.get("temp_source", "external"))
+        if self.temp_source not in ("external", "die"):
+            raise DriverError(f"{name}: temp_source must be external or die")
+        self.temp_model = TempModel.from_params(p)
+        self.cc_timeout_polls = int(p.get("cc_timeout_polls", 8))
+        self.stuck_frames = int(p.get("stuck_frames", 0))
+        # protection from params; OV/UV are encoded once the chip's gain is known
+        self.ov_v = float(p.get("ov_v", 3.65))
+        self.uv_v = float(p.get("uv_v", 2.5))
+        self.delay_dis = bool(p.get("delay_dis", False))
+        try:
+            self.rsns, self._scd_i, self._ocd_i = choose_current_protection(
+                float(p.get("scd_a", 100.0)) * self.rsense_ohm * 1e3,
+                float(p.get("ocd_a", 40.0)) * self.rsense_ohm * 1e3,
+                None if p.get("rsns") is None else int(p["rsns"]))
+            self._scd_delay_i = _delay_index(SCD_DELAY_US, float(p.get("scd_delay_us", 200)),
+                                             "scd_delay_us")
+            self._ocd_delay_i = _delay_index(OCD_DELAY_MS, float(p.get("ocd_delay_ms", 320)),
+                                             "ocd_delay_ms")
+            self._ov_delay_i = _delay_index(OV_DELAY_S, float(p.get("ov_delay_s", 2)),
+                                            "ov_delay_s")
+            self._uv_delay_i = _delay_index(UV_DELAY_S, float(p.get("uv_delay_s", 4)),
+                                            "uv_delay_s")
+        except ValueError as exc:
+            raise DriverError(f"{name}: {exc}") from None
+        framing = PerByteCrc8Framing() if self.crc else None
+        self.crc_errors = 0
+        self.regmap = RegisterMap(
+            _CrcRetryTransport(register_transport(handle, framing=framing), self.crc_retries,
+                               self),
+            registers(v), byte_order="big", name=name)
+        self.gain_uv: int | None = None
+        self.offset_mv: int | None = None
+        self.balance_mask = 0
+        on = bool(p.get("fets_on_start", False))
+        self._fet_cmd = (on, on)
+        self._ready_ns: int | None = None
+        self._current_a: float | None = None
+        self._cc_missing = 0
+        self._last_frame: bytes | None = None
+        self._same_frames = 0
+        self.fault_counts: dict[str, int] = {k: 0 for k in FAULT_BITS}
+        self.xready_events = 0
+        self.config_mismatches: list[tuple[str, int, int]] = []
+
+    # derived register values -----------------------------------------------------------------
+    @property
+    def scd_threshold_a(self) -> float:
+        return SCD_MV[self.rsns][self._scd_i] * 1e-3 / self.rsense_ohm
+
+    @property
+    def ocd_threshold_a(self) -> float:
+        return OCD_MV[self.rsns][self._ocd_i] * 1e-3 / self.rsense_ohm
+
+    def _expected_config(self) -> dict[str, int]:
+        assert self.gain_uv is not None and self.offset_mv is not None
+        try:
+            ov = ov_trip_code(self.ov_v, self.gain_uv, self.offset_mv)
+            uv = uv_trip_code(self.uv_v, self.gain_uv, self.offset_mv)
+        except ValueError as exc:
+            raise DriverError(f"{self.name}: {exc}") from None
+        return {
+            "PROTECT1": (self.rsns << 7) | (self._scd_delay_i << 3) | self._scd_i,
+            "PROTECT2": (self._ocd_delay_i << 4) | self._ocd_i,
+            "PROTECT3": (self._uv_delay_i << 6) | (self._ov_delay_i << 4),
+            "OV_TRIP": ov,
+            "UV_TRIP": uv,
+            "CC_CFG": CC_CFG_VALUE,
+            "SYS_CTRL1": ADC_EN | (TEMP_SEL if self.temp_source == "external" else 0),
+            "SYS_CTRL2": self._sys_ctrl2(),
+        }
+
+    def _sys_ctrl2(self) -> int:
+        chg, dsg = self._fet_cmd
+        return ((DELAY_DIS if self.delay_dis else 0) | CC_EN
+                | (CHG_ON if chg else 0) | (DSG_ON if dsg else 0))
+
+    @property
+    def ov_trip_actual_v(self) -> float:
+        """The OV threshold the chip really uses after encoding (V)."""
+        assert self.gain_uv is not None and self.offset_mv is not None
+        return ov_trip_v(ov_trip_code(self.ov_v, self.gain_uv, self.offset_mv),
+                         self.gain_uv, self.offset_mv)
+
+    @property
+    def uv_trip_actual_v(self) -> float:
+        assert self.gain_uv is not None and self.offset_mv is not None
+        return uv_trip_v(uv_trip_code(self.uv_v, self.gain_uv, self.offset_mv),
+                         self.gain_uv, self.offset_mv)
+
+    # identity and setup ------------------------------------------------------------------------
+    def _probe(self) -> None:
+        self.regmap.invalidate()
+        self.regmap.write("CC_CFG", CC_CFG_VALUE)
+        got = self.regmap.read("CC_CFG")
+        if got & CONFIG_MASKS["CC_CFG"] != CC_CFG_VALUE:
+            raise WrongDeviceError(self.name, "CC_CFG", CC_CFG_VALUE, got)
+        g1, off = self.regmap.read_block("ADCGAIN1", 2)
+        g2 = self.regmap.read("ADCGAIN2")
+        if g1 == off == g2 and g1 in (0x00, 0xFF):
+            raise DriverError(f"{self.name}: ADC trim registers all 0x{g1:02X} (not a trimmed "
+                              "BQ769x0)")
+        self.gain_uv = gain_uv_from_regs(g1, g2)
+        self.offset_mv = offset_mv_from_reg(off)
+
+    def _configure(self) -> None:
+        want = self._expected_config()
+        for reg in ("CC_CFG", "PROTECT1", "PROTECT2", "PROTECT3", "OV_TRIP", "UV_TRIP",
+                    "SYS_CTRL1", "SYS_CTRL2"):
+            self.regmap.write(reg, want[reg])
+        self._write_balance(self.balance_mask)
+        self._ready_ns = None
+        self._cc_missing = 0
+        self._same_frames = 0
+        self.health.stuck = False
+
+    def _config_ok(self) -> bool:
+        want = self._expected_config()
+        raw = self.regmap.read_block("SYS_CTRL1", 8)  # SYS_CTRL1 .. CC_CFG, one burst
+        got = dict(zip(("SYS_CTRL1", "SYS_CTRL2", "PROTECT1", "PROTECT2", "PROTECT3",
+                        "OV_TRIP", "UV_TRIP", "CC_CFG"), raw, strict=True))
+        self.config_mismatches = [(k, want[k], got[k]) for k, mask in CONFIG_MASKS.items()
+                                  if (got[k] ^ want[k]) & mask]
+        return not self.config_mismatches
+
+    # application controls ----------------------------------------------------------------------
+    def set_fets(self, chg: bool, dsg: bool) -> tuple[bool, bool]:
+        """Command CHG_ON/DSG_ON; returns the state read back (the chip may refuse while a
+        protection fault is latched). Bus errors raise typed ``HalError``s."""
+        self._fet_cmd = (bool(chg), bool(dsg))
+        self.regmap.write("SYS_CTRL2", self._sys_ctrl2())
+        back = self.regmap.read("SYS_CTRL2")
+        return bool(back & CHG_ON), bool(back & DSG_ON)
+
+    def set_balance_mask(self, mask: int) -> None:
+        """Balance the inputs whose bits are set (bit n-1 = CBn). A mask that breaks the
+        no-adjacent-cells-in-a-group rule, or names a shorted input, raises ValueError before
+        the bus is touched."""
+        problem = balance_mask_problem(mask, self.variant, self.cell_inputs)
+        if problem is not None:
+            raise ValueError(f"{self.name}: {problem}")
+        self._write_balance(mask)
+        self.balance_mask = mask
+
+    def set_balancing(self, cells: Iterable[int]) -> None:
+        """Balance the given cells (0-based indices over the cells in use)."""
+        mask = 0
+        for c in cells:
+            if not 0 <= c < self.cells:
+                raise ValueError(f"{self.name}: cell index {c} outside 0..{self.cells - 1}")
+            mask |= 1 << (self.cell_inputs[c] - 1)
+        self.set_balance_mask(mask)
+
+    def _write_balance(self, mask: int) -> None:
+        for grp in range(self.variant.groups):
+            self.regmap.write(f"CELLBAL{grp + 1}", (mask >> (5 * grp)) & 0x1F)
+
+    def on_alert(self, t_ns: int) -> None:
+        """The ALERT GPIO rose: collect (and read SYS_STAT) on the next poll."""
+        if self._ready_ns is not None and t_ns < self._ready_ns:
+            self._ready_ns = t_ns
+
+    # measure / collect ---------------------------------------------------------------------
+    def _step(self, t_ns: int) -> Bq769x0Sample | None:
+        if self._ready_ns is None:
+            self._ready_ns = t_ns + ADC_PERIOD_NS  # the first conversion after ADC_EN
+            return None
+        if t_ns < self._ready_ns:
+            return None
+        assert self.gain_uv is not None and self.offset_mv is not None
+        stat = self.regmap.read("SYS_STAT")
+        clear = 0
+        current = self._current_a
+        if stat & CC_READY:
+            raw_cc = self.regmap.read("CC")
+            current = self.cc_sign * raw_cc * CC_LSB_V / self.rsense_ohm
+            clear |= CC_READY
+        v = self.variant
+        vc = self.regmap.read_block("VC1", 2 * v.inputs)
+        bat = self.regmap.read("BAT")
+        ts = self.regmap.read_block("TS1", 2 * v.ts)
+        faults = frozenset(k for k, bit in FAULT_BITS.items() if stat & bit)
+        clear |= stat & FAULT_MASK
+        if clear:
+            self.regmap.write("SYS_STAT", clear)
+        if stat & DEVICE_XREADY:
+            # internal fault: the chip cleared every CELLBAL bit; flag cleared above first
+            self.xready_events += 1
+            self._write_balance(self.balance_mask)
+        ctrl2 = self.regmap.read("SYS_CTRL2")
+        chg, dsg = bool(ctrl2 & CHG_ON), bool(ctrl2 & DSG_ON)
+        if stat & PROTECTION_MASK:
+            self._fet_cmd = (chg and self._fet_cmd[0], dsg and self._fet_cmd[1])
+        # --- commit: everything was read ------------------------------------------------------
+        for k in faults:
+            self.fault_counts[k] += 1
+        self._current_a = current
+        self._watch_stuck(bool(stat & CC_READY), vc + ts + bat.to_bytes(2, "big"))
+        n = (t_ns - self._ready_ns) // ADC_PERIOD_NS + 1
+        self._ready_ns += n * ADC_PERIOD_NS
+        gain, off = self.gain_uv, self.offset_mv
+        cell_v = tuple(cell_voltage_v(int.from_bytes(vc[2 * (i - 1):2 * i], "big"), gain, off)
+                       for i in self.cell_inputs)
+        conv = self.temp_model.ntc_c if self.temp_source == "external" else self.temp_model.die_c
+        temps = tuple(conv(int.from_bytes(ts[2 * i:2 * i + 2], "big")) for i in range(v.ts))
+        return Bq769x0Sample(
+            t_ns=t_ns, cell_v=cell_v,
+            pack_v=pack_voltage_v(bat, gain, off, self.bat_offset_cells),
+            current_a=current, temps_c=temps, sys_stat=stat, faults=faults,
+            chg_on=chg, dsg_on=dsg)
+
+    def _watch_stuck(self, cc_ready: bool, frame: bytes) -> None:
+        self._cc_missing = 0 if cc_ready else self._cc_missing + 1
+        if self.stuck_frames > 0:
+            self._same_frames = self._same_frames + 1 if frame == self._last_frame else 0
+        self._last_frame = frame
+        self.health.stuck = (self._cc_missing >= self.cc_timeout_polls
+                             or (self.stuck_frames > 0 and self._same_frames >= self.stuck_frames))
+
+    def resolution(self, quantity: str) -> float:
+        gain_v = (self.gain_uv or 396) * 1e-6
+        if _CELL_Q.fullmatch(quantity):
+            return gain_v  # 1 LSB (quantisation is +-0.5 LSB)
+        if quantity == "pack_v":
+            return 4 * gain_v
+        if quantity == "current_a":
+            return CC_LSB_V / self.rsense_ohm
+        if _TS_Q.fullmatch(quantity):
+            tm = self.temp_model
+            if self.temp_source == "die":
+                return tm.lsb_v / tm.die_slope_v_per_c
+            return tm.ntc_step_c()
+        raise KeyError(quantity)
+
+
+class Bq76920(Bq769x0):
+    """BQ76920: 5 cells, CELLBAL1, TS1."""
+
+    compatible: ClassVar[tuple[str, ...]] = ("ti,bq76920",)
+    VARIANT: ClassVar[str | None] = "ti,bq76920"
+
+
+class Bq76930(Bq769x0):
+    """BQ76930: 10 cells, CELLBAL1-2, TS1-2."""
+
+    compatible: ClassVar[tuple[str, ...]] = ("ti,bq76930",)
+    VARIANT: ClassVar[str | None] = "ti,bq76930"
+
+
+class Bq76940(Bq769x0):
+    """BQ76940: 15 cells, CELLBAL1-3, TS1-3."""
+
+    compatible: ClassVar[tuple[str, ...]] = ("ti,bq76940",)
+    VARIANT: ClassVar[str | None] = "ti,bq76940"

@@ -1,0 +1,257 @@
+"""Micro-Epsilon optoNCDT 1700 (ILD1700-50) laser triangulation sensor, RS422 binary stream.
+
+Facts: sensor_facts §7 ([ILD-MAN pNN] as cited there).
+
+- RS422 8N1, 115.2 kBaud factory default; up to 2.5 kHz measuring rate [ILD-MAN p60, p56]. The
+  sensor streams continuously; this driver only listens (it never writes to the port).
+- Binary output: 2 bytes per value, 14-bit value [ILD-MAN p60, p61]. The MSB of each byte is a
+  flag: H = ``1 D13..D7``, L = ``0 D6..D0``; value = ((H & 0x7F) << 7) | (L & 0x7F). 2099 is sent
+  as 0x90 0x33 [ILD-MAN p61].
+- Resynchronisation uses the flag bit: an L byte without a preceding H byte, or two H bytes in a
+  row, means a byte was lost or had its flag bit corrupted; the orphan is dropped and counted in
+  ``stats.resyncs``. A corrupted *data* bit cannot be detected (the frame has no checksum).
+- Digital -> mm [ILD-MAN p58]: x = (digital * 1.02/16368 - 0.01) * MR, MR = ``measuring_range_mm``
+  (50 for the ILD1700-50), x measured from the start of the measuring range (SMR). Valid values
+  are 0..16368 (-1 % .. +101 % of MR).
+- Values 16370..16383 are error codes [ILD-MAN p58] (16370 no object, 16372 too close, 16374 too
+  far, 16376 cannot be evaluated, 16378 external laser off, 16380 trigger too fast). They become
+  the typed ``status`` of a sample whose ``distance_mm`` is NaN, never a distance. 16369 and the
+  unlisted codes are ``INVALID``.
+
+Poll: read everything available, parse, count frames/resyncs/error codes, and return the latest
+value (``report = "latest"``) or the mean of the valid values since the last poll (``"mean"``).
+The stamp is the poll time minus the wire time of the last frame (20 bit times); the measuring
+delay inside the sensor is not known here (UNVERIFIED) and not subtracted.
+
+What "probe" means: the sensor has no identity we can query without its command protocol, so the
+probe reads the stream and requires at least one complete binary frame: no bytes at all -> the
+sensor is missing (``SensorSilentError``); bytes that never form a frame (e.g. the sensor was left
+in ASCII mode [ILD-MAN p61], or the baud rate is wrong) -> ``WrongStreamError``.
+
+Faults: no bytes for ``timeout_ns`` -> a counted error each poll (stale); a gap of at least
+``restart_gap_ns`` followed by a resumed stream is reported by ``check_config`` as a silent reset
+(the sensor rebooted, e.g. a power glitch; a cable dropout looks the same), counted in
+``health.resets`` and the parser re-initialised. Stuck: ``stuck_after_frames`` identical valid
+values in a row -> ``health.stuck`` (the ILD1700-50's noise at 2.5 kHz is about one LSB, 3 um,
+UNVERIFIED, so a live sensor changes its value; 0 disables). Four of these run on the front
+module: every bit of state is per instance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any, ClassVar
+
+from drivers.base import Driver, DriverError
+
+DIGITAL_MAX_VALID = 16368  # [ILD-MAN p58]
+SCALE = 1.02 / 16368  # [ILD-MAN p58]
+FACTORY_BAUD = 115_200  # [ILD-MAN p60]
+FACTORY_RATE_HZ = 2500.0  # maximum measuring rate [ILD-MAN p56]
+BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
+
+
+class Ild1700Status(IntEnum):
+    OK = 0
+    NO_OBJECT = 16370
+    TOO_CLOSE = 16372
+    TOO_FAR = 16374
+    NOT_EVALUABLE = 16376
+    LASER_OFF = 16378
+    TRIGGER_TOO_FAST = 16380
+    INVALID = 1  # 16369 or an unlisted code >= 16370
+
+
+class SensorSilentError(DriverError):
+    """No bytes from the sensor at all."""
+
+
+class WrongStreamError(DriverError):
+    """Bytes arrive but never form the binary frame (ASCII mode, wrong baud rate, other device)."""
+
+
+def encode_value(value: int) -> bytes:
+    """The two bytes the sensor sends for a 14-bit value [ILD-MAN p61]."""
+    if not 0 <= value < 1 << 14:
+        raise ValueError("ILD1700 values are 14 bit")
+    return bytes([0x80 | (value >> 7), value & 0x7F])
+
+
+def digital_to_mm(digital: int, measuring_range_mm: float) -> float:
+    """x = (digital * 1.02/16368 - 0.01) * MR, from SMR [ILD-MAN p58]."""
+    return (digital * SCALE - 0.01) * measuring_range_mm
+
+
+def mm_to_digital(x_mm: float, measuring_range_mm: float) -> int:
+    """Inverse of ``digital_to_mm``, rounded and limited to the valid range [ILD-MAN p58]."""
+    d = round((x_mm / measuring_range_mm + 0.01) / SCALE)
+    return min(max(d, 0), DIGITAL_MAX_VALID)
+
+
+def status_of(digital: int) -> Ild1700Status:
+    if digital <= DIGITAL_MAX_VALID:
+        return Ild1700Status.OK
+    try:
+        return Ild1700Status(digital)
+    except ValueError:
+        return Ild1700Status.INVALID
+
+
+@dataclass
+class Ild1700Stats:
+    bytes: int = 0
+    frames: int = 0
+    resyncs: int = 0
+    error_codes: dict[str, int] = field(default_factory=dict)
+    restarts: int = 0
+
+
+class FrameParser:
+    """Byte-stream to 14-bit values, resynchronising on the flag bit [ILD-MAN p61]."""
+
+    def __init__(self, stats: Ild1700Stats) -> None:
+        self.stats = stats
+        self._high: int | None = None
+        self._aligned = False  # the first orphan after (re)start is not a resync
+
+    def reset(self) -> None:
+        self._high = None
+        self._aligned = False
+
+    def feed(self, data: bytes) -> list[int]:
+        out: list[int] = []
+        for b in data:
+            self.stats.bytes += 1
+            if b & 0x80:
+                if self._high is not None:
+                    self.stats.resyncs += 1  # H after H: the L byte was lost
+                self._high = b
+            elif self._high is None:
+                if self._aligned:
+                    self.stats.resyncs += 1  # L without H: the H byte was lost
+            else:
+                out.append(((self._high & 0x7F) << 7) | b)
+                self._high = None
+                self._aligned = True
+                self.stats.frames += 1
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class Ild1700Sample:
+    t_ns: int
+    distance_mm: float  # from SMR; NaN when status is not OK
+    status: Ild1700Status
+    digital: int  # the raw 14-bit value of the latest frame
+    n_values: int  # frames received since the last sample
+
+    @property
+    def valid(self) -> bool:
+        return self.status is Ild1700Status.OK
+
+
+class OptoNcdt1700(Driver):
+    compatible: ClassVar[tuple[str, ...]] = ("microepsilon,ild1700",)
+    #: 100 Hz: brake-pad travel feedback; each poll drains ~25 values of the 2.5 kHz stream
+    default_rate_hz: ClassVar[float] = 100.0
+
+    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+        super().__init__(name, handle, params)
+        p = self.params
+        self.measuring_range_mm = float(p.get("measuring_range_mm", 50.0))
+        self.output_rate_hz = float(p.get("output_rate_hz", FACTORY_RATE_HZ))
+        self.report = str(p.get("report", "latest"))
+        if self.report not in ("latest", "mean"):
+            raise DriverError(f"{name}: report must be 'latest' or 'mean'")
+        baud = int(getattr(handle, "baudrate", p.get("baudrate", FACTORY_BAUD)))
+        self.baudrate = baud
+        max_rate = baud / BITS_PER_BYTE / 2
+        if self.output_rate_hz > max_rate:
+            raise DriverError(f"{name}: {self.output_rate_hz} values/s do not fit {baud} baud "
+                              f"(at most {max_rate:.0f}/s with 2-byte frames)")
+        self.frame_wire_ns = int(2 * BITS_PER_BYTE * 1e9 / baud)
+        self.timeout_ns = int(p.get("timeout_ns", 20_000_000))
+        self.restart_gap_ns = int(p.get("restart_gap_ns", 50_000_000))
+        self.stuck_after_frames = int(p.get("stuck_after_frames", 250))
+        self.stats = Ild1700Stats()
+        self.parser = FrameParser(self.stats)
+        self._last_data_ns: int | None = None
+        self._restart_seen = False
+        self._last_valid: int | None = None
+        self._same = 0
+
+    # bring-up ---------------------------------------------------------------------------
+    def _probe(self) -> None:
+        data = self.handle.read_available()
+        if not data:
+            raise SensorSilentError(f"{self.name}: no bytes on {self.handle.name}")
+        self.parser.reset()
+        if not self.parser.feed(data):
+            raise WrongStreamError(
+                f"{self.name}: {len(data)} bytes but no binary frame (ASCII mode or wrong baud?)")
+
+    def _configure(self) -> None:
+        self.parser.reset()
+        self._last_data_ns = None
+        self._restart_seen = False
+        self._last_valid = None
+        self._same = 0
+        self.health.stuck = False
+
+    def _config_ok(self) -> bool:
+        if self._restart_seen:
+            self.stats.restarts += 1
+            return False
+        return True
+
+    # streaming --------------------------------------------------------------------------
+    def _step(self, t_ns: int) -> Ild1700Sample | None:
+        data = self.handle.read_available()
+        if not data:
+            if self._last_data_ns is None:
+                self._last_data_ns = t_ns
+            elif t_ns - self._last_data_ns > self.timeout_ns:
+                raise SensorSilentError(
+                    f"{self.name}: no data for {(t_ns - self._last_data_ns) / 1e6:.0f} ms")
+            return None
+        if self._last_data_ns is not None and t_ns - self._last_data_ns >= self.restart_gap_ns:
+            self._restart_seen = True
+            self.parser.reset()  # a restart cuts the frame in flight
+        self._last_data_ns = t_ns
+        values = self.parser.feed(data)
+        if not values:
+            return None
+        valid: list[int] = []
+        for v in values:
+            st = status_of(v)
+            if st is Ild1700Status.OK:
+                valid.append(v)
+                self._track_stuck(v)
+            else:
+                self.stats.error_codes[st.name] = self.stats.error_codes.get(st.name, 0) + 1
+        latest = values[-1]
+        status = status_of(latest)
+        if self.report == "mean" and valid:
+            distance = digital_to_mm(0, self.measuring_range_mm) + (
+                sum(valid) / len(valid)) * SCALE * self.measuring_range_mm
+            status = Ild1700Status.OK
+        elif status is Ild1700Status.OK:
+            distance = digital_to_mm(latest, self.measuring_range_mm)
+        else:
+            distance = math.nan
+        return Ild1700Sample(t_ns=t_ns - self.frame_wire_ns, distance_mm=distance, status=status,
+                             digital=latest, n_values=len(values))
+
+    def _track_stuck(self, v: int) -> None:
+        if self.stuck_after_frames <= 0:
+            return
+        self._same = self._same + 1 if v == self._last_valid else 0
+        self._last_valid = v
+        self.health.stuck = self._same + 1 >= self.stuck_after_frames
+
+    def resolution(self, quantity: str) -> float:
+        if quantity == "distance_mm":
+            return SCALE * self.measuring_range_mm  # one digital step, 3.1 um at MR = 50 mm
+        raise KeyError(quantity)

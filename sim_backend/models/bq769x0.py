@@ -1,0 +1,604 @@
+"""TI BQ769x0 model (BQ76920/30/40): strict register file behind the chip's CRC-8 framing,
+250 ms ADC scheduler, coulomb counter, hardware protection that really opens the FETs,
+cell balancing through a cell source, and the chip's fault modes.
+
+Facts restated from ``reference/bms_facts.md`` §1 and ``sensor_facts.md`` §12 (sources listed
+in ``drivers/bq769x0.py``). Modelling decisions (UNVERIFIED where marked, all params):
+
+- Wire format with CRC (param ``crc``, default True): a write is [reg, d0, crc0, d1, crc1 ..]
+  with crc0 over [addr<<1, reg, d0] and later CRCs over their byte alone; a read returns
+  d0 crc0 d1 crc1 .. with crc0 over [(addr<<1)|1, d0]. A read length that is odd ends on a
+  data byte (the host stopped early). A write whose CRC byte is wrong is NACKed
+  (``NackError``) and that byte and the rest of the write are dropped; bytes before it are
+  already written (the chip handles a block write byte by byte) [E2E-1100450, inferred].
+  A data byte without its CRC (odd write payload) raises ``UnexpectedAccess`` (a driver bug).
+- ADC: with ADC_EN set, every 250 ms all VCx, BAT and TSx are converted from the cell
+  source at that time; reads in between return the previous conversion. ``adc_en_at_boot``
+  (True, UNVERIFIED) sets ADC_EN at power-up/reset as the datasheet's NORMAL-mode entry does.
+- Coulomb counter: with CC_EN (or one CC_ONESHOT) the sense voltage I x ``rsense_ohm`` is
+  integrated over 250 ms windows; at the end of each the mean, in 8.44 uV LSBs times
+  ``cc_sign`` (-1: discharge reads negative, UNVERIFIED), goes to CC_HI/LO and CC_READY is
+  set. The current is taken piecewise constant between world advances.
+- Protection: OV/UV are compared on the ADC codes at each conversion against the 14-bit
+  thresholds 10-OV_T-1000 / 01-UV_T-0000 and trip after OV_DELAY/UV_DELAY (0 with DELAY_DIS):
+  OV sets SYS_STAT.OV and clears CHG_ON, UV sets UV and clears DSG_ON. Inputs below
+  ``uv_ignore_below_v`` (0.5 V, the shorted inputs) are left out of UV (E2E-985977: the part
+  "is designed not to include low voltage cells in the UV comparison"). OCD/SCD compare the
+  discharge sense voltage with the PROTECT1/2 thresholds continuously (at world advances)
+  while DSG_ON is set (an open DSG FET carries no discharge current) and clear DSG_ON after
+  the delay. ``fet_lockout`` (True, UNVERIFIED): CHG_ON cannot be set while OV is latched,
+  DSG_ON not while UV/OCD/SCD are.
+- Balancing: CELLBAL bits bleed ``balance_current_a`` (0.05 A, UNVERIFIED: set by the
+  board's balance resistors) from the cells on those inputs, passed to the cell source as
+  an array of amps per cell in use. DEVICE_XREADY clears every CELLBAL bit and, in this model,
+  holds them clear until the host clears XREADY (UNVERIFIED; forces re-apply after clearing).
+  ``xready_opens_fets`` (False, UNVERIFIED).
+- SHIP mode: SYS_CTRL1 SHUT_A/SHUT_B written 00 -> 01 -> 10 puts the chip to sleep (it then
+  NACKs until ``wake()``, which boots it with reset values).
+- Reset values: all registers 0x00 except SYS_CTRL1 (ADC_EN, see above) and the factory
+  trim (UNVERIFIED: the datasheet's OV_TRIP/UV_TRIP power-up values were not retrieved).
+
+Faults: ``nack``, ``dead``, ``corrupt_next_read`` (flips a bit of a CRC or data byte of the
+next read frames), ``stuck`` (the scheduler stops: no conversions, no CC_READY),
+``silent_reset``, ``device_xready``, ``crc_storm`` (p = fraction of reads corrupted).
+
+The cells come from a ``CellSource`` (see below): ``world.parts[params["cell_source"]]``
+when that param is given, else a ``FixedCells`` with the variant's cells at 3.3 V. Test
+backdoors (``set_physical``): ``cellN_v`` (cell N of the cells in use), ``pack_v`` (what the
+BAT pin sees; default the sum of the cells), ``current_a`` (+ = discharge), ``tsN_c``
+(thermistor N, or the die temperature on that input with TEMP_SEL = 0), ``die_c``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from drivers.bq769x0 import (
+    ADC_EN,
+    ADC_PERIOD_NS,
+    ADCGAIN1,
+    ADCGAIN2,
+    ADCOFFSET,
+    BAT_HI,
+    CC_CFG,
+    CC_EN,
+    CC_HI,
+    CC_LSB_V,
+    CC_ONESHOT,
+    CC_READY,
+    CELLBAL1,
+    CHG_ON,
+    DELAY_DIS,
+    DEVICE_XREADY,
+    DSG_ON,
+    OCD,
+    OCD_DELAY_MS,
+    OCD_MV,
+    OV,
+    OV_DELAY_S,
+    OV_TRIP,
+    PROTECT1,
+    PROTECT2,
+    PROTECT3,
+    SCD,
+    SCD_DELAY_US,
+    SCD_MV,
+    SYS_CTRL1,
+    SYS_CTRL2,
+    SYS_STAT,
+    TEMP_SEL,
+    TS1_HI,
+    UV,
+    UV_DELAY_S,
+    UV_TRIP,
+    VC1_HI,
+    VC_MASK,
+    TempModel,
+    Variant,
+    default_cell_inputs,
+    gain_uv_from_regs,
+    offset_mv_from_reg,
+    variant_for,
+)
+from hal.errors import NackError
+from hal.i2c import I2cMsg
+from hal.regmap import crc8
+from sim_backend.device_model import RegDef, RegisterFileModel, UnexpectedAccess
+from sim_backend.world import World
+
+
+@runtime_checkable
+class CellSource(Protocol):
+    """What the BQ769x0 model needs from the pack (the integrator adapts the pack model).
+
+    - ``cell_voltages_v()``: terminal voltage of each cell on this chip, bottom cell first,
+      one entry per cell in use (V).
+    - ``current_a()``: pack current through the sense resistor, + = discharge (A).
+    - ``temperatures_c()``: one temperature per TS input of the chip (degC).
+    - ``set_balance_current(amps)``: bleed current per cell in use (A, 0 = off), called when
+      the CELLBAL bits change (including their auto-clear).
+    """
+
+    def cell_voltages_v(self) -> np.ndarray: ...
+
+    def current_a(self) -> float: ...
+
+    def temperatures_c(self) -> np.ndarray: ...
+
+    def set_balance_current(self, mask_or_amps: np.ndarray) -> None: ...
+
+
+class FixedCells:
+    """Constant cells, settable: the default source and the one tests use."""
+
+    def __init__(self, n_cells: int, cell_v: float | Sequence[float] = 3.3,
+                 current_a: float = 0.0, temps_c: float | Sequence[float] = 25.0,
+                 n_temps: int = 3) -> None:
+        self.v = np.broadcast_to(np.asarray(cell_v, dtype=float), (n_cells,)).copy()
+        self.i = float(current_a)
+        self.t = np.broadcast_to(np.asarray(temps_c, dtype=float), (n_temps,)).copy()
+        self.balance_a = np.zeros(n_cells)
+
+    def cell_voltages_v(self) -> np.ndarray:
+        return self.v.copy()
+
+    def current_a(self) -> float:
+        return self.i
+
+    def temperatures_c(self) -> np.ndarray:
+        return self.t.copy()
+
+    def set_balance_current(self, mask_or_amps: np.ndarray) -> None:
+        self.balance_a = np.asarray(mask_or_amps, dtype=float).copy()
+
+    # setters for tests
+    def set_cell_v(self, index: int, volts: float) -> None:
+        self.v[index] = volts
+
+    def set_all_v(self, volts: float) -> None:
+        self.v[:] = volts
+
+    def set_current(self, amps: float) -> None:
+        self.i = float(amps)
+
+    def set_temperature(self, index: int, temp_c: float) -> None:
+        self.t[index] = temp_c
+
+
+def _gain_code(gain_uv: int) -> int:
+    if not 365 <= gain_uv <= 396:
+        raise ValueError(f"gain {gain_uv} uV/LSB outside 365..396")
+    return gain_uv - 365
+
+
+def _model_regs(v: Variant, trim: tuple[int, int, int], sys_ctrl1_reset: int
+                ) -> tuple[RegDef, ...]:
+    g1, off, g2 = trim
+    return (
+        RegDef(SYS_STAT, writable=True, write_mask=0x00),  # write-1-to-clear in on_write
+        *(RegDef(CELLBAL1 + i, writable=True, write_mask=0x1F) for i in range(v.groups)),
+        RegDef(SYS_CTRL1, reset=sys_ctrl1_reset, writable=True, write_mask=0x1B),
+        RegDef(SYS_CTRL2, writable=True, write_mask=0xE3),
+        RegDef(PROTECT1, writable=True, write_mask=0x9F),
+        RegDef(PROTECT2, writable=True, write_mask=0x7F),
+        RegDef(PROTECT3, writable=True, write_mask=0xF0),
+        RegDef(OV_TRIP, writable=True),
+        RegDef(UV_TRIP, writable=True),
+        RegDef(CC_CFG, writable=True, write_mask=0x3F),
+        *(RegDef(VC1_HI + i) for i in range(2 * v.inputs)),
+        RegDef(BAT_HI), RegDef(BAT_HI + 1),
+        *(RegDef(TS1_HI + i) for i in range(2 * v.ts)),
+        RegDef(CC_HI), RegDef(CC_HI + 1),
+        RegDef(ADCGAIN1, reset=g1), RegDef(ADCOFFSET, reset=off), RegDef(ADCGAIN2, reset=g2),
+    )
+
+
+class Bq769x0Model(RegisterFileModel):
+    """The family model; ``Bq76920Model``/``Bq76930Model``/``Bq76940Model`` fix the variant.
+
+    Params: ``variant`` (base class only), ``cells``, ``cell_inputs``, ``cell_source``,
+    ``crc`` (True), ``gain_uv`` (380) / ``offset_mv`` (-20) or raw ``adcgain1``,
+    ``adcoffset``, ``adcgain2``; ``rsense_ohm`` (0.001), ``cc_sign`` (-1),
+    ``bat_offset_cells`` (cells), noise ``cell_noise_v`` (0.3 mV), ``cc_noise_counts`` (1),
+    ``ts_noise_counts`` (1), residual trim bias ``gain_error_uv`` / ``offset_error_mv`` (0;
+    both scaled by ``noise_scale``), ``balance_current_a`` (0.05), ``uv_ignore_below_v``
+    (0.5), ``adc_en_at_boot``, ``fet_lockout``, ``xready_opens_fets``, TS params of
+    ``TempModel``, ``die_source`` (world.env field, "power_board_temp_c").
+    """
+
+    VARIANT: ClassVar[str] = ""
+
+    def __init__(self, world: World, name: str, params: dict | None = None) -> None:
+        p = dict(params or {})
+        self.variant = variant_for(str(p.get("variant", self.VARIANT or "ti,bq76940")))
+        v = self.variant
+        gain_uv = int(p.get("gain_uv", 380))
+        offset_mv = int(p.get("offset_mv", -20))
+        code = _gain_code(gain_uv)
+        # reserved trim bits are not zero on real parts (E2E-838739: ADCGAIN1 0b00000101)
+        g1 = int(p.get("adcgain1", 0x01 | ((code >> 3) << 2)))
+        g2 = int(p.get("adcgain2", ((code & 0x07) << 5) | 0x02))
+        off = int(p.get("adcoffset", offset_mv & 0xFF))
+        self.trim = (g1 & 0xFF, off & 0xFF, g2 & 0xFF)
+        self.adc_en_at_boot = bool(p.get("adc_en_at_boot", True))
+        self.REGS = _model_regs(v, self.trim, ADC_EN if self.adc_en_at_boot else 0x00)
+        self.gain_uv = gain_uv_from_regs(g1, g2)
+        self.offset_mv = offset_mv_from_reg(off & 0xFF)
+        self.cells = int(p.get("cells", v.inputs))
+        inputs = p.get("cell_inputs")
+        self.cell_inputs = tuple(sorted(int(i) for i in inputs)) if inputs is not None \
+            else default_cell_inputs(v, self.cells)
+        if len(self.cell_inputs) != self.cells:
+            raise ValueError(f"{name}: cell_inputs {self.cell_inputs} != {self.cells} cells")
+        self._fixed = FixedCells(self.cells, 3.3, n_temps=v.ts)
+        self._state_ready = False
+        super().__init__(world, name, p)
+        q = self.params
+        self.crc = bool(q.get("crc", True))
+        self.rsense_ohm = float(q.get("rsense_ohm", 0.001))
+        self.cc_sign = -1 if int(q.get("cc_sign", -1)) < 0 else 1
+        self.bat_offset_cells = int(q.get("bat_offset_cells", self.cells))
+        self.cell_noise_v = float(q.get("cell_noise_v", 0.0003))
+        self.cc_noise_counts = float(q.get("cc_noise_counts", 1.0))
+        self.ts_noise_counts = float(q.get("ts_noise_counts", 1.0))
+        self.true_gain_uv = self.gain_uv + float(q.get("gain_error_uv", 0.0)) * self.noise_scale
+        self.true_offset_mv = (self.offset_mv
+                               + float(q.get("offset_error_mv", 0.0)) * self.noise_scale)
+        self.balance_current_a = float(q.get("balance_current_a", 0.05))
+        self.uv_ignore_below_v = float(q.get("uv_ignore_below_v", 0.5))
+        self.fet_lockout = bool(q.get("fet_lockout", True))
+        self.xready_opens_fets = bool(q.get("xready_opens_fets", False))
+        self.temp_model = TempModel.from_params(q)
+        self.die_source = str(q.get("die_source", "power_board_temp_c"))
+        self.source_name = q.get("cell_source")
+        self.crc_storm_p = 0.0
+        self.crc_rejects = 0
+        self.conversions = 0
+        self.cc_readings = 0
+        self.trips: list[tuple[int, str]] = []
+        self.shipped = False
+        self._frozen = False
+        self._last_ns = self.t_ns
+        self._state_ready = True
+        self._reset_state()
+        world.on_advance(self._advance)
+
+    # state ---------------------------------------------------------------------------------
+    def reset_registers(self) -> None:
+        super().reset_registers()
+        if self._state_ready:
+            self._reset_state()
+
+    def _reset_state(self) -> None:
+        self._adc_next: int | None = (self.t_ns + ADC_PERIOD_NS
+                                      if self.regs[SYS_CTRL1] & ADC_EN else None)
+        self._cc_next: int | None = None
+        self._cc_acc_vs = 0.0
+        self._since: dict[str, int | None] = {"OV": None, "UV": None, "OCD": None, "SCD": None}
+        self._shut_seq: list[int] = []
+        self._push_balance()
+
+    @property
+    def source(self) -> CellSource:
+        if self.source_name:
+            return self.world.parts[str(self.source_name)]  # type: ignore[return-value]
+        return self._fixed
+
+    @property
+    def fixed(self) -> FixedCells:
+        """The built-in constant source (used when no ``cell_source`` is given)."""
+        return self._fixed
+
+    @property
+    def chg_on(self) -> bool:
+        return bool(self.regs[SYS_CTRL2] & CHG_ON)
+
+    @property
+    def dsg_on(self) -> bool:
+        return bool(self.regs[SYS_CTRL2] & DSG_ON)
+
+    @property
+    def alert(self) -> bool:
+        """Level of the ALERT pin: high while any SYS_STAT bit is set."""
+        return self.regs[SYS_STAT] != 0
+
+    @property
+    def balance_mask(self) -> int:
+        m = 0
+        for g in range(self.variant.groups):
+            m |= (self.regs[CELLBAL1 + g] & 0x1F) << (5 * g)
+        return m
+
+    # faults --------------------------------------------------------------------------------
+    def inject(self, kind: str, **params: object) -> None:
+        if kind == "device_xready":
+            self._advance(self.t_ns)
+            self.regs[SYS_STAT] |= DEVICE_XREADY
+            self._clear_balance()
+            if self.xready_opens_fets:
+                self.regs[SYS_CTRL2] &= ~(CHG_ON | DSG_ON)
+        elif kind == "crc_storm":
+            self.crc_storm_p = float(params.get("p", 0.3))  # type: ignore[arg-type]
+        else:
+            super().inject(kind, **params)
+
+    def freeze(self) -> None:
+        self._frozen = True
+
+    def wake(self) -> None:
+        """Leave SHIP mode (TS1 boot pulse): a commanded power-up with reset values."""
+        self.shipped = False
+        self.reset_registers()
+
+    # time ----------------------------------------------------------------------------------
+    def _advance(self, t_ns: int) -> None:
+        """Run the scheduler, the coulomb counter and the current comparators up to t_ns."""
+        if t_ns <= self._last_ns:
+            return
+        if self._frozen or self.shipped:
+            self._last_ns = t_ns
+            return
+        sense_v = self.truth("current_a", float(self.source.current_a())) * self.rsense_ohm
+        t0 = self._last_ns
+        while True:
+            due = [x for x in (self._adc_next, self._cc_next) if x is not None and x <= t_ns]
+            if not due:
+                break
+            ev = min(due)
+            self._integrate(t0, ev, sense_v)
+            t0 = ev
+            if self._cc_next == ev:
+                self._finish_cc()
+            if self._adc_next == ev:
+                self._convert(ev)
+                self._adc_next = ev + ADC_PERIOD_NS
+        self._integrate(t0, t_ns, sense_v)
+        self._check_current(t_ns, sense_v)
+        self._last_ns = t_ns
+
+    def _integrate(self, a: int, b: int, sense_v: float) -> None:
+        if self._cc_next is not None and b > a:
+            self._cc_acc_vs += sense_v * (b - a) * 1e-9
+
+    def _finish_cc(self) -> None:
+        mean_v = self._cc_acc_vs / (ADC_PERIOD_NS * 1e-9)
+        counts = round(self.cc_sign * mean_v / CC_LSB_V + self.noise(self.cc_noise_counts))
+        counts = max(-32768, min(32767, counts))
+        self.regs[CC_HI], self.regs[CC_HI + 1] = (counts & 0xFFFF).to_bytes(2, "big")
+        self.regs[SYS_STAT] |= CC_READY
+        self.cc_readings += 1
+        self._cc_acc_vs = 0.0
+        assert self._cc_next is not None
+        if self.regs[SYS_CTRL2] & CC_EN:
+            self._cc_next += ADC_PERIOD_NS
+        else:  # one-shot reading done
+            self.regs[SYS_CTRL2] &= ~CC_ONESHOT
+            self._cc_next = None
+
+    def _cell_truth(self) -> np.ndarray:
+        cells = np.asarray(self.source.cell_voltages_v(), dtype=float).copy()
+        if cells.shape != (self.cells,):
+            raise ValueError(f"{self.name}: cell source gave {cells.shape}, want {self.cells}")
+        for i in range(self.cells):
+            cells[i] = self.truth(f"cell{i + 1}_v", cells[i])
+        return cells
+
+    def _adc14(self, volts: float) -> int:
+        counts = round((volts * 1e6 - self.true_offset_mv * 1e3) / self.true_gain_uv)
+        return max(0, min(VC_MASK, counts))
+
+    def _convert(self, t_conv: int) -> None:
+        v = self.variant
+        cells = self._cell_truth()
+        inputs = np.zeros(v.inputs)
+        for k, inp in enumerate(self.cell_inputs):
+            inputs[inp - 1] = cells[k]
+        codes = []
+        for i in range(v.inputs):
+            code = self._adc14(inputs[i] + self.noise(self.cell_noise_v))
+            codes.append(code)
+            self.regs[VC1_HI + 2 * i], self.regs[VC1_HI + 2 * i + 1] = code.to_bytes(2, "big")
+        pack = self.truth("pack_v", float(cells.sum()))
+        bat = round((pack * 1e6 - self.bat_offset_cells * self.true_offset_mv * 1e3)
+                    / (4 * self.true_gain_uv))
+        bat = max(0, min(0xFFFF, bat))
+        self.regs[BAT_HI], self.regs[BAT_HI + 1] = bat.to_bytes(2, "big")
+        external = bool(self.regs[SYS_CTRL1] & TEMP_SEL)
+        temps = np.asarray(self.source.temperatures_c(), dtype=float) if external else None
+        die = self.truth("die_c", float(getattr(self.world.env, self.die_source)))
+        for i in range(v.ts):
+            if temps is not None:
+                world_t = float(temps[i]) if i < len(temps) else 25.0
+                code = self.temp_model.ntc_adc(self.truth(f"ts{i + 1}_c", world_t))
+            else:
+                code = self.temp_model.die_adc(self.truth(f"ts{i + 1}_c", die))
+            code = max(0, min(0x3FFF, code + round(self.noise(self.ts_noise_counts))))
+            self.regs[TS1_HI + 2 * i], self.regs[TS1_HI + 2 * i + 1] = code.to_bytes(2, "big")
+        self.conversions += 1
+        # OV / UV on the ADC codes of the inputs in use [bms_facts §1 trip encodings]
+        used = [codes[i - 1] for i in self.cell_inputs]
+        ov_thr = 0x2008 | (self.regs[OV_TRIP] << 4)
+        uv_thr = 0x1000 | (self.regs[UV_TRIP] << 4)
+        uv_floor = self._adc14(self.uv_ignore_below_v)
+        nodelay = bool(self.regs[SYS_CTRL2] & DELAY_DIS)
+        p3 = self.regs[PROTECT3]
+        self._timed("OV", any(c > ov_thr for c in used), t_conv,
+                    0 if nodelay else OV_DELAY_S[(p3 >> 4) & 3] * 1_000_000_000, OV, CHG_ON)
+        self._timed("UV", any(uv_floor <= c < uv_thr for c in used), t_conv,
+                    0 if nodelay else UV_DELAY_S[(p3 >> 6) & 3] * 1_000_000_000, UV, DSG_ON)
+
+    def _check_current(self, t_ns: int, sense_v: float) -> None:
+        p1, p2 = self.regs[PROTECT1], self.regs[PROTECT2]
+        rsns = p1 >> 7
+        nodelay = bool(self.regs[SYS_CTRL2] & DELAY_DIS)
+        flowing = bool(self.regs[SYS_CTRL2] & DSG_ON)
+        scd_v = SCD_MV[rsns][p1 & 7] * 1e-3
+        ocd_v = OCD_MV[rsns][p2 & 0x0F] * 1e-3
+        self._timed("SCD", flowing and sense_v >= scd_v, t_ns,
+                    0 if nodelay else SCD_DELAY_US[(p1 >> 3) & 3] * 1000, SCD, DSG_ON)
+        self._timed("OCD", flowing and sense_v >= ocd_v, t_ns,
+                    0 if nodelay else OCD_DELAY_MS[(p2 >> 4) & 7] * 1_000_000, OCD, DSG_ON)
+
+    def _timed(self, key: str, over: bool, t_ns: int, delay_ns: int, stat_bit: int,
+               fet_bit: int) -> None:
+        """Trip ``key`` once the condition has held for ``delay_ns``."""
+        if not over or self.regs[SYS_STAT] & stat_bit:
+            self._since[key] = None
+            return
+        since = self._since[key]
+        if since is None:
+            since = self._since[key] = t_ns
+        if t_ns - since >= delay_ns:
+            self.regs[SYS_STAT] |= stat_bit
+            self.regs[SYS_CTRL2] &= ~fet_bit
+            self._since[key] = None
+            self.trips.append((t_ns, key))
+
+    # balancing -----------------------------------------------------------------------------
+    def _clear_balance(self) -> None:
+        for g in range(self.variant.groups):
+            self.regs[CELLBAL1 + g] = 0
+        self._push_balance()
+
+    def _push_balance(self) -> None:
+        mask = self.balance_mask
+        amps = np.array([self.balance_current_a if mask >> (inp - 1) & 1 else 0.0
+                         for inp in self.cell_inputs])
+        self.source.set_balance_current(amps)
+
+    # register side effects -------------------------------------------------------------------
+    def on_write(self, addr: int, value: int) -> None:
+        if addr == SYS_STAT:
+            self.regs[SYS_STAT] &= ~(value & 0xBF)  # write 1 to clear; bit 6 reserved
+        elif CELLBAL1 <= addr < CELLBAL1 + self.variant.groups:
+            if self.regs[SYS_STAT] & DEVICE_XREADY:
+                self.regs[addr] = 0  # held clear while XREADY is set (UNVERIFIED)
+            self._push_balance()
+        elif addr == SYS_CTRL1:
+            self._shut_seq = (self._shut_seq + [value & 0x03])[-3:]
+            if self._shut_seq == [0b00, 0b01, 0b10]:
+                self.shipped = True
+                return
+            if value & ADC_EN and self._adc_next is None:
+                self._adc_next = self.t_ns + ADC_PERIOD_NS
+            elif not value & ADC_EN:
+                self._adc_next = None
+        elif addr == SYS_CTRL2:
+            stat = self.regs[SYS_STAT]
+            if self.fet_lockout:
+                if stat & OV:
+                    self.regs[SYS_CTRL2] &= ~CHG_ON
+                if stat & (UV | OCD | SCD):
+                    self.regs[SYS_CTRL2] &= ~DSG_ON
+            if value & CC_EN or value & CC_ONESHOT:
+                if self._cc_next is None:
+                    self._cc_next = self.t_ns + ADC_PERIOD_NS
+                    self._cc_acc_vs = 0.0
+            else:
+                self._cc_next = None
+
+    # I2C with CRC framing ------------------------------------------------------------------
+    def i2c_transfer(self, msgs: list[I2cMsg]) -> list[bytes]:
+        self.check_alive()
+        if self.shipped:
+            raise NackError(f"{self.name}: in SHIP mode")
+        self._advance(self.t_ns)
+        out: list[bytes] = []
+        for m in msgs:
+            if m.read:
+                out.append(self._wire_read(m.addr, m.length))
+            elif m.data:
+                self._pointer = m.data[0]
+                self._wire_write(m.addr, m.data[1:])
+        return out
+
+    def _wire_read(self, addr7: int, length: int) -> bytes:
+        start = self._pointer
+        if not self.crc:
+            raw = bytes(self.read_reg(start + i) for i in range(length))
+            self._pointer += length
+        else:
+            n = (length + 1) // 2
+            buf = bytearray()
+            for i in range(n):
+                b = self.read_reg(start + i)
+                c = crc8([(addr7 << 1) | 1, b] if i == 0 else [b])
+                buf += bytes([b, c])
+            raw = bytes(buf[:length])
+            self._pointer += n
+        self.access_log.append((self.t_ns, "r", start, length))
+        raw = self.corrupt(raw)
+        if self.crc_storm_p > 0.0 and raw and self.rng.random() < self.crc_storm_p:
+            buf = bytearray(raw)
+            buf[int(self.rng.integers(0, len(buf)))] ^= 1 << int(self.rng.integers(0, 8))
+            raw = bytes(buf)
+        return raw
+
+    def _wire_write(self, addr7: int, payload: bytes) -> None:
+        start = self._pointer
+        if not self.crc:
+            for i, b in enumerate(payload):
+                self.write_reg(start + i, b)
+            return
+        if len(payload) % 2:
+            raise UnexpectedAccess(f"{self.name}: data byte without its CRC at 0x{start:02X}")
+        for k in range(0, len(payload), 2):
+            b, c = payload[k], payload[k + 1]
+            want = crc8([addr7 << 1, start, b] if k == 0 else [b])
+            if c != want:
+                self.crc_rejects += 1
+                raise NackError(f"{self.name}: CRC 0x{c:02X} NACKed at 0x{start + k // 2:02X}"
+                                f" (want 0x{want:02X})")
+            self.write_reg(start + k // 2, b)
+
+
+def _contract(variant: str, cells: int, model_params: dict, driver_params: dict,
+              quantities: dict) -> dict:
+    return {
+        "interface": "i2c",
+        "address": 0x08,  # basic part [sensor_facts §12]
+        "driver_params": {"cells": cells, **driver_params},
+        "model_params": {"cells": cells, **model_params},
+        "quantities": quantities,
+        "poll_period_ns": 50_000_000,
+        "settle_ns": 50_000_000,  # t_BOOTREADY ~10 ms [bms_facts §1]
+    }
+
+
+class Bq76920Model(Bq769x0Model):
+    compatible = "ti,bq76920"
+    VARIANT = "ti,bq76920"
+    # E2E-838739 trim bytes (377 uV/LSB, +48 mV), 0.5 mOhm shunt, die temperature
+    CONTRACT = _contract(
+        "ti,bq76920", 5,
+        {"adcgain1": 0x05, "adcgain2": 0x82, "adcoffset": 0x30, "rsense_ohm": 0.0005},
+        {"rsense_ohm": 0.0005, "temp_source": "die", "ocd_a": 150, "scd_a": 300,
+         "uv_v": 2.0, "ov_v": 4.2},
+        {"cell1_v": (2.5, 3.6), "cell5_v": (2.5, 3.6), "pack_v": (12.5, 18.0),
+         "current_a": (-50.0, 50.0), "ts1_c": (-20.0, 80.0)})
+
+
+class Bq76930Model(Bq769x0Model):
+    compatible = "ti,bq76930"
+    VARIANT = "ti,bq76930"
+    # 9 cells on 10 inputs: VC9-VC8 (input 9) shorted by default
+    CONTRACT = _contract(
+        "ti,bq76930", 9,
+        {"gain_uv": 390, "offset_mv": 12},
+        {"uv_v": 2.0, "ov_v": 4.2, "ocd_a": 80, "scd_a": 150},
+        {"cell1_v": (2.5, 3.6), "cell9_v": (2.5, 3.6), "pack_v": (22.0, 33.0),
+         "current_a": (-30.0, 30.0), "ts2_c": (-10.0, 60.0)})
+
+
+class Bq76940Model(Bq769x0Model):
+    compatible = "ti,bq76940"
+    VARIANT = "ti,bq76940"
+    CONTRACT = _contract(
+        "ti,bq76940", 15,
+        {},
+        {"uv_v": 2.0, "ov_v": 4.2, "ocd_a": 80, "scd_a": 150},
+        {"cell1_v": (2.5, 3.6), "cell15_v": (2.5, 3.6), "pack_v": (40.0, 54.0),
+         "current_a": (-30.0, 30.0), "ts1_c": (-10.0, 60.0), "ts3_c": (-10.0, 60.0)})

@@ -1,0 +1,211 @@
+"""Wheel tachometer model: a pulse wheel with ``ppr`` pulses per revolution on one GPIO line.
+
+Edges come from the world's wheel angle (``world.pod.wheel_angle_rad``, multi-turn) and rate
+(``wheel_omega_radps``). The model registers a physics part with the world (``add_physics``), so
+it sees the state after every physics sub-step; between two sub-steps the angle is interpolated
+by a monotone cubic Hermite (positions and rates at both ends, Fritsch-Carlson limited so it never
+overshoots), and each edge is placed at the integer nanosecond where the interpolated angle
+crosses its boundary. Deterministic, and exact for constant speed. Mount the model after the pod
+dynamics are added to the world: physics parts are stepped in registration order, and a model
+registered before the dynamics would see each sub-step's state one sub-step late.
+
+Pulse shape: the line is high for ``duty`` (0.5) of each pulse pitch 2*pi/ppr; a rising edge at
+every k*2*pi/ppr. Backwards rotation gives the same pulses in reverse (a single-channel tach has
+no direction). ``set_physical("omega_radps", w)`` replaces the world's angle by a virtual angle
+turning at ``w`` from where it is now (the contract test's backdoor).
+
+Faults: ``dead`` / ``stuck`` (no more edges; the line holds its level -- indistinguishable from a
+standstill), ``missing_pulses`` (``count`` pulses not produced, or ``probability`` per pulse).
+Wheel slip is a world effect, not a sensor fault.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+
+from sim_backend.buses import SimGpioLine
+from sim_backend.device_model import DeviceModel
+from sim_backend.world import World
+
+
+def monotone_hermite(x0: float, v0: float, x1: float, v1: float,
+                     dt_s: float) -> Callable[[float], float]:
+    """Cubic Hermite on s in [0, 1] through (x0, v0) and (x1, v1), tangents limited
+    (Fritsch-Carlson) so that the curve is monotone between x0 and x1."""
+    d = x1 - x0
+    if d == 0.0 or dt_s <= 0.0:
+        return lambda s: x1 if s >= 1.0 else x0
+    a = max(v0 * dt_s / d, 0.0)
+    b = max(v1 * dt_s / d, 0.0)
+    r = a * a + b * b
+    if r > 9.0:
+        tau = 3.0 / math.sqrt(r)
+        a, b = a * tau, b * tau
+    m0, m1 = a * d, b * d
+
+    def f(s: float) -> float:
+        s2 = s * s
+        s3 = s2 * s
+        return ((2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * m0
+                + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * m1)
+
+    return f
+
+
+def crossing_time(t0_ns: int, t1_ns: int, f: Callable[[float], float], boundary: float,
+                  upward: bool) -> int:
+    """First integer ns in (t0, t1] at which the monotone path ``f`` has crossed ``boundary``
+    (>= for an upward path, < for a downward one)."""
+    span = t1_ns - t0_ns
+    lo, hi = 0, span  # f(lo) not crossed, f(hi) crossed
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        x = f(mid / span)
+        crossed = x >= boundary if upward else x < boundary
+        if crossed:
+            hi = mid
+        else:
+            lo = mid
+    return t0_ns + hi
+
+
+class SubstepMotion:
+    """Follows a 1-D coordinate (position or angle) at every world sub-step and reports the
+    boundaries it crosses with interpolated times.
+
+    Subclasses implement ``coordinate(t_ns) -> (x, rate)``, ``boundaries(lo, hi)`` (the
+    boundaries b with lo < b <= hi, in any order, each with a tag) and ``on_cross``.
+    """
+
+    def start_motion(self, world: World) -> None:
+        self._mworld = world
+        t = world.t_ns
+        x, v = self.coordinate(t)
+        self._last = (t, x, v)
+        world.add_physics(self)
+
+    def rebase_motion(self) -> None:
+        """Restart interpolation from the current state (after a backdoor change of motion)."""
+        t = self._mworld.t_ns
+        x, v = self.coordinate(t)
+        self._last = (t, x, v)
+
+    # world physics protocol
+    def step(self, t_ns: int, dt_s: float) -> None:
+        t0, x0, v0 = self._last
+        x1, v1 = self.coordinate(t_ns)
+        self._last = (t_ns, x1, v1)
+        if t_ns <= t0 or x1 == x0:
+            return
+        f = monotone_hermite(x0, v0, x1, v1, (t_ns - t0) * 1e-9)
+        upward = x1 > x0
+        lo, hi = (x0, x1) if upward else (x1, x0)
+        found = [(crossing_time(t0, t_ns, f, b, upward), b, tag)
+                 for b, tag in self.boundaries(lo, hi)]
+        found.sort(key=lambda c: (c[0], c[1]) if upward else (c[0], -c[1]))
+        for t, b, tag in found:
+            self.on_cross(t, b, tag, upward)
+
+    # for subclasses
+    def coordinate(self, t_ns: int) -> tuple[float, float]:
+        raise NotImplementedError
+
+    def boundaries(self, lo: float, hi: float) -> Iterable[tuple[float, object]]:
+        raise NotImplementedError
+
+    def on_cross(self, t_ns: int, boundary: float, tag: object, upward: bool) -> None:
+        raise NotImplementedError
+
+
+class TachometerModel(DeviceModel, SubstepMotion):
+    compatible = "generic,tachometer"
+    GPIO_LINES = ("tach",)
+    CONTRACT = {
+        "interface": "gpio",
+        "mount": {},
+        "driver_params": {"ppr": 8},
+        "model_params": {"ppr": 8},
+        "quantities": {"omega_radps": (5.0, 600.0)},
+        "poll_period_ns": 10_000_000,
+    }
+
+    def __init__(self, world: World, name: str, params: dict | None = None) -> None:
+        super().__init__(world, name, params)
+        p = self.params
+        self.ppr = int(p.get("ppr", 8))
+        self.duty = float(p.get("duty", 0.5))
+        if self.ppr < 1 or not 0.0 < self.duty < 1.0:
+            raise ValueError(f"{name}: ppr >= 1 and 0 < duty < 1 required")
+        self.pitch = 2 * math.pi / self.ppr
+        self.line: SimGpioLine | None = None
+        self._virtual: tuple[int, float, float] | None = None  # (t_anchor, angle, omega)
+        self._frozen = False
+        self._skip = 0
+        self._skip_prob = 0.0
+        self._skipping = False
+        self.pulses_sent = 0
+
+    def connect_gpio(self, lines: list[SimGpioLine]) -> None:
+        if len(lines) != 1:
+            raise ValueError(f"{self.name}: a tachometer drives one line")
+        self.line = lines[0]
+        self.start_motion(self.world)
+        self.line.value = self._level_at(self._last[1])
+
+    # backdoor and faults ------------------------------------------------------------------
+    def set_physical(self, quantity: str, value: float) -> None:
+        if quantity == "omega_radps":
+            t = self.t_ns
+            angle = self.coordinate(t)[0]
+            self._virtual = (t, angle, float(value))
+            super().set_physical(quantity, value)
+            self.rebase_motion()
+        else:
+            super().set_physical(quantity, value)
+
+    def inject(self, kind: str, **params: object) -> None:
+        if kind == "missing_pulses":
+            self._skip += int(params.get("count", 1 if "probability" not in params else 0))  # type: ignore[arg-type]
+            if "probability" in params:
+                self._skip_prob = float(params["probability"])  # type: ignore[arg-type]
+        else:
+            super().inject(kind, **params)
+
+    def freeze(self) -> None:
+        self._frozen = True
+
+    # motion -----------------------------------------------------------------------------------
+    def coordinate(self, t_ns: int) -> tuple[float, float]:
+        if self._virtual is not None:
+            t_a, a0, w = self._virtual
+            return a0 + w * (t_ns - t_a) * 1e-9, w
+        return self.world.pod.wheel_angle_rad, self.world.pod.wheel_omega_radps
+
+    def _level_at(self, angle: float) -> bool:
+        phase = (angle / self.pitch) % 1.0
+        return phase < self.duty
+
+    def boundaries(self, lo: float, hi: float) -> Iterable[tuple[float, object]]:
+        k0 = math.floor(lo / self.pitch) - 1
+        k1 = math.floor(hi / self.pitch) + 1
+        for k in range(k0, k1 + 1):
+            for b, rising in ((k * self.pitch, True), ((k + self.duty) * self.pitch, False)):
+                if lo < b <= hi:
+                    yield b, rising
+
+    def on_cross(self, t_ns: int, boundary: float, tag: object, upward: bool) -> None:
+        if self.line is None or self._frozen or self.faults.dead:
+            return
+        level = bool(tag) if upward else not bool(tag)
+        if level:  # a pulse starts
+            skip = self._skip > 0 or (self._skip_prob > 0 and self.rng.random() < self._skip_prob)
+            if skip:
+                self._skip = max(self._skip - 1, 0)
+                self._skipping = True
+                return
+            self._skipping = False
+            self.pulses_sent += 1
+        elif self._skipping:
+            return
+        self.line.drive(t_ns, level)
