@@ -4,10 +4,11 @@ Standard pulse-wheel relations (sensor_facts §10, [TACH-F §10]): f = pulses / 
 rpm = 60 f / PPR, omega = 2 pi f / PPR; the period method (1/T) suits low speed, counting
 (N / T_gate) high speed.
 
-Method: period averaging over the pulses since the last poll, with the kernel's edge timestamps.
-With the last pulse of the previous poll as the anchor, N new pulses at t_1..t_N give
-omega = N * (2 pi / PPR) / (t_N - t_0). One pulse per poll is the period method; many pulses per
-poll is counting with an exact gate (no +-1 pulse quantisation). When a poll brings no pulse the
+Method: period averaging over the pulses of this poll, with the kernel's edge timestamps.
+N >= 2 new pulses at t_1..t_N give omega = (N - 1) * (2 pi / PPR) / (t_N - t_1); a single new
+pulse gives the period since the previous pulse t_0 (the period method). Many pulses per poll
+is counting with an exact gate (no +-1 pulse quantisation). The interval t_0 -> t_1 is left out
+when later ones exist because it may straddle a change of speed that they already show. When a poll brings no pulse the
 speed cannot be higher than one pitch over the time since the last pulse: once that time exceeds
 ``decay_factor`` (1.5) times the last period, a sample with that upper bound is published (so a
 decelerating wheel reads down towards zero instead of holding its last value), and after
@@ -104,9 +105,7 @@ class Tachometer(Driver):
     def _step(self, t_ns: int) -> TachSample | None:
         if self._first_poll_ns is None:
             self._first_poll_ns = t_ns
-        steps = 0
-        anchor: int | None = None
-        last: int | None = None
+        intervals: list[tuple[int, int, int]] = []  # (start, end, pitches)
         for ev in self.line.read_edge_events():
             if not self._counts(ev.rising):
                 continue
@@ -115,24 +114,26 @@ class Tachometer(Driver):
             if prev is not None and t - prev < self.min_period_ns:
                 self.glitches += 1
                 continue
+            self._last_pulse_ns = t
             if prev is None or t - prev > self.standstill_timeout_ns:
                 # first pulse after a standstill: it starts a period, it does not end one
-                self._last_pulse_ns, self._last_period_ns = t, None
+                self._last_period_ns = None
                 self.pulses += 1
-                anchor, steps, last = t, 0, t
                 continue
             k = self._pitches(t - prev)
-            if anchor is None:
-                anchor = prev
-            steps += k
             self.pulses += k
             self._last_period_ns = (t - prev) // k
-            self._last_pulse_ns = last = t
-        if steps > 0 and anchor is not None and last is not None and last > anchor:
-            self._omega = steps * self.step_rad / ((last - anchor) * 1e-9)
+            intervals.append((prev, t, k))
+        if intervals:
+            # with two or more intervals, drop the one that began before this poll's window:
+            # it may straddle a change of speed the later ones already show
+            use = intervals[1:] if len(intervals) >= 2 else intervals
+            t0, t1 = use[0][0], use[-1][1]
+            steps = sum(k for _, _, k in use)
+            self._omega = steps * self.step_rad / ((t1 - t0) * 1e-9)
             self._moving, self._zero_reported = True, False
-            return TachSample(t_ns=last, omega_radps=self._omega, pulses=self.pulses,
-                              window_ns=last - anchor, bound=False)
+            return TachSample(t_ns=t1, omega_radps=self._omega, pulses=self.pulses,
+                              window_ns=t1 - t0, bound=False)
         return self._no_pulse_sample(t_ns)
 
     def _pitches(self, interval_ns: int) -> int:

@@ -61,6 +61,8 @@ class Electrical:
     hv_current_a: float = 0.0  # + = discharge, through the ACS773
     lv_current_a: float = 0.0
     hv_bus_v: float = 350.0
+    #: the HV contactors as they really are (the contactor model drives this)
+    hv_contactor_closed: bool = True
 
 
 @dataclass
