@@ -60,6 +60,9 @@ class Driver:
     lost_after: ClassVar[int] = 10
     #: how often the node should call ``check_config`` (datasheet config re-check)
     recheck_period_ns: ClassVar[int] = 1_000_000_000
+    #: time from power-on until the chip answers (datasheet start-up / boot time); the node
+    #: does not probe before it, and polls before the first probe are not "stale"
+    startup_ns: ClassVar[int] = 0
 
     def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
         self.name = name
@@ -68,10 +71,12 @@ class Driver:
         self.health = Health()
         self.latest: Any = None
         self._last_recheck_ns: int | None = None
+        self.probed = False
 
     # lifecycle ------------------------------------------------------------------------------
     def probe(self) -> None:
         """Identify the chip (ID registers), then configure it. Raises typed errors."""
+        self.probed = True
         self._probe()
         self._configure()
         self.health.present = True
@@ -84,6 +89,7 @@ class Driver:
             self.probe()
             return True
         except (HalError, DriverError) as exc:
+            self._last_recheck_ns = None
             self.health.present = False
             self.health.errors += 1
             self.health.last_error = f"{type(exc).__name__}: {exc}"

@@ -382,6 +382,7 @@ class Bno055(Driver):
     """BNO055 in a fusion mode (NDOF by default), polled at the fusion output rate."""
 
     compatible: ClassVar[tuple[str, ...]] = ("bosch,bno055",)
+    startup_ns: ClassVar[int] = BOOT_WAIT_NS  # reset/power-on to I2C ready, 650 ms typ [sensor_facts §2.3]
     #: fusion data output rate in NDOF [BNO-DS p31 Table 3-14]
     default_rate_hz: ClassVar[float] = 100.0
 

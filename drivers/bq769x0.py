@@ -654,6 +654,16 @@ class Bq769x0(Driver):
         for grp in range(self.variant.groups):
             self.regmap.write(f"CELLBAL{grp + 1}", (mask >> (5 * grp)) & 0x1F)
 
+    def enter_ship_mode(self) -> None:
+        """SHIP mode: SHUT_A/SHUT_B written 00 -> 01 -> 10 [bms_facts §1]. The chip stops
+        answering until a boot pulse on TS1 wakes it; the device is then reported missing
+        (not failing) and ``check_config``/``probe`` bring it back."""
+        base = self._expected_config()["SYS_CTRL1"]
+        for shut in (0b00, SHUT_B, SHUT_A):
+            self.regmap.write("SYS_CTRL1", base | shut)
+        self.health.present = False
+        self._ready_ns = None
+
     def on_alert(self, t_ns: int) -> None:
         """The ALERT GPIO rose: collect (and read SYS_STAT) on the next poll."""
         if self._ready_ns is not None and t_ns < self._ready_ns:

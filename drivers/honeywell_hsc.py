@@ -144,6 +144,7 @@ class HscSample:
 
 class HoneywellHsc(Driver):
     compatible: ClassVar[tuple[str, ...]] = ("honeywell,hsc",)
+    startup_ns: ClassVar[int] = 5_000_000  # power-on to first valid data, ~3 ms
     #: tube pressure alarms; well under the part's ~1 kHz update rate
     default_rate_hz: ClassVar[float] = 100.0
 

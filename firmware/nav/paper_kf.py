@@ -226,7 +226,7 @@ class PaperHierarchicalKF:
         return self._enc_offset
 
     def matrices(self, dt_s: float) -> dict[str, dict[str, float]]:
-        """Scalar F, B, H, Q, R of the three filters for a step of ``dt_s`` (for reference tests)."""
+        """Scalar F, B, H, Q, R of the three filters for a step of ``dt_s`` seconds."""
         return {
             "accel": {"F": 0.0, "B": 1.0, "H": 1.0, "Q": self._qa, "R": self._ra},
             "vel": {"F": 1.0, "B": dt_s, "H": self._h_v, "Q": self._qv, "R": self._rv},

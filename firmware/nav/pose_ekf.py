@@ -103,6 +103,7 @@ class PoseEstimator:
         self._tach_abs2 = cfg.tach_sigma_abs_radps**2
         self._tach_zero2 = (0.5 * cfg.tach_min_omega_radps) ** 2
         self._tach_min = cfg.tach_min_omega_radps
+        self._tach_always = cfg.tach_fusion == "always"
         self._gate = math.inf if cfg.gate_chi2 is None else float(cfg.gate_chi2)
         self._qj = cfg.accel_rw_sigma**2
         self._qb = cfg.imu_bias_rw**2
@@ -238,200 +239,357 @@ class PoseEstimator:
         mode = cfg.plan_mode
         use_plan = mode == "always" or (mode == "fallback" and z1 is None and z2 is None)
         if cfg.maneuver_detection and dt > 0.0:
-            wsum = 0.0
-            nsum = 0.0
-            n_src = 0
-            consistent = True
-            if use_plan:
-                nup = zp - x2
-                wsum += 1.0 / rp
-                nsum += nup / rp
-                n_src += 1
-            if z1 is not None:
-                nu1 = z1 - x2 - x3
-                wsum += 1.0 / r1
-                nsum += nu1 / r1
-                n_src += 1
-                if use_plan:
-                    d = nu1 - nup
-                    consistent = d * d <= gate * (p33 + r1 + rp)
-            if z2 is not None:
-                nu2 = z2 - x2 - x4
-                wsum += 1.0 / r2
-                nsum += nu2 / r2
-                n_src += 1
-                if z1 is not None:
-                    d = nu1 - nu2
-                    consistent = consistent and d * d <= gate * (p33 + p44 - 2.0 * p34 + r1 + r2)
-                elif use_plan:
-                    d = nu2 - nup
-                    consistent = consistent and d * d <= gate * (p44 + r2 + rp)
-            if n_src:
-                nuc = nsum / wsum
-                if nuc * nuc > gate * (p22 + 1.0 / wsum):
-                    inflate = False
-                    if n_src >= 2:
-                        inflate = consistent
-                    else:
-                        self._acc_run += 1
-                        if self._acc_run >= cfg.maneuver_confirm_steps:
-                            inflate = True
-                    if inflate:
-                        self._acc_run = 0
-                        self.maneuvers += 1
-                        qm = nuc * nuc
-                        h = 0.5 * dt * dt
-                        p00 += h * h * qm
-                        p01 += h * dt * qm
-                        p02 += h * qm
-                        p11 += dt * dt * qm
-                        p12 += dt * qm
-                        p22 += qm
-                else:
-                    self._acc_run = 0
+            # cheap pre-check: is any acceleration source outside its gate against the prior?
+            nup = zp - x2 if use_plan else 0.0
+            nu1 = z1 - x2 - x3 if z1 is not None else 0.0
+            nu2 = z2 - x2 - x4 if z2 is not None else 0.0
+            if (
+                (use_plan and nup * nup > gate * (p22 + rp))
+                or (z1 is not None and nu1 * nu1 > gate * (p22 + 2.0 * p23 + p33 + r1))
+                or (z2 is not None and nu2 * nu2 > gate * (p22 + 2.0 * p24 + p44 + r2))
+            ):
+                qm = self._maneuver(
+                    use_plan, z1 is not None, z2 is not None, nup, nu1, nu2,
+                    p22, p33, p34, p44,
+                )
+                if qm > 0.0:
+                    h = 0.5 * dt * dt
+                    p00 += h * h * qm
+                    p01 += h * dt * qm
+                    p02 += h * qm
+                    p11 += dt * dt * qm
+                    p12 += dt * qm
+                    p22 += qm
+            else:
+                self._acc_run = 0
 
-        # ---------------- measurement list
-        todo = []
-        if use_plan:
-            todo.append((K_PLAN, zp, rp))
-        if z1 is not None:
-            todo.append((K_IMU1, z1, r1))
-        if z2 is not None:
-            todo.append((K_IMU2, z2, r2))
-        omega = inputs.wheel_omega_radps
-        if omega is not None:
-            todo.append((K_TACH, omega, self.tach_variance(omega)))
-        counts = inputs.encoder_counts
-        if counts is not None:
-            todo.append((K_ENC, (counts + self._enc_half) * self._m_per_count, self._r_enc))
-
-        win = self._win
+        # ---------------- measurements, fixed order: plan, imu1, imu2, encoder, tach
+        win0, win1, win2, win3, win4 = self._win
+        gated = self.gated
         mask = self._mask
         max_g = self._max_gated
         bits = 0
         reporting = 0
         persistent = 0
         pos_fix = False
-        inv_r = self._inv_r
-        for kind, z, r in todo:
-            if kind == K_IMU1:
-                g0 = p02 + p03
-                g1 = p12 + p13
-                g2 = p22 + p23
-                g3 = p23 + p33
-                g4 = p24 + p34
-                g5 = p25 + p35
-                s = g2 + g3 + r
-                y = z - x2 - x3
-            elif kind == K_IMU2:
-                g0 = p02 + p04
-                g1 = p12 + p14
-                g2 = p22 + p24
-                g3 = p23 + p34
-                g4 = p24 + p44
-                g5 = p25 + p45
-                s = g2 + g4 + r
-                y = z - x2 - x4
-            elif kind == K_TACH:
-                c = inv_r
-                g0 = c * p01
-                g1 = c * p11
-                g2 = c * p12
-                g3 = c * p13
-                g4 = c * p14
-                g5 = c * p15
-                s = c * g1 + r
-                y = z - c * x1
-            elif kind == K_ENC:
-                c = 1.0 + x5
-                d = x0
-                g0 = c * p00 + d * p05
-                g1 = c * p01 + d * p15
-                g2 = c * p02 + d * p25
-                g3 = c * p03 + d * p35
-                g4 = c * p04 + d * p45
-                g5 = c * p05 + d * p55
-                s = c * g0 + d * g5 + r
-                y = z - c * x0
-            else:  # K_PLAN
-                g0 = p02
-                g1 = p12
-                g2 = p22
-                g3 = p23
-                g4 = p24
-                g5 = p25
-                s = g2 + r
-                y = z - x2
+        if use_plan:
+            g0 = p02
+            g1 = p12
+            g2 = p22
+            g3 = p23
+            g4 = p24
+            g5 = p25
+            s = g2 + rp
+            y = zp - x2
+            out = y * y > gate * s
+            reporting += 1
+            if out or win0:
+                win0 = ((win0 << 1) | out) & mask
+                if win0.bit_count() >= max_g:
+                    persistent += 1
+                else:
+                    bits |= _B_PLAN
+            else:
+                bits |= _B_PLAN
+            if out:
+                gated[0] += 1
+            else:
+                inv = 1.0 / s
+                ky = y * inv
+                x0 += g0 * ky
+                x1 += g1 * ky
+                x2 += g2 * ky
+                x3 += g3 * ky
+                x4 += g4 * ky
+                x5 += g5 * ky
+                k0 = g0 * inv
+                k1 = g1 * inv
+                k2 = g2 * inv
+                k3 = g3 * inv
+                k4 = g4 * inv
+                k5 = g5 * inv
+                p00 -= k0 * g0
+                p01 -= k0 * g1
+                p02 -= k0 * g2
+                p03 -= k0 * g3
+                p04 -= k0 * g4
+                p05 -= k0 * g5
+                p11 -= k1 * g1
+                p12 -= k1 * g2
+                p13 -= k1 * g3
+                p14 -= k1 * g4
+                p15 -= k1 * g5
+                p22 -= k2 * g2
+                p23 -= k2 * g3
+                p24 -= k2 * g4
+                p25 -= k2 * g5
+                p33 -= k3 * g3
+                p34 -= k3 * g4
+                p35 -= k3 * g5
+                p44 -= k4 * g4
+                p45 -= k4 * g5
+                p55 -= k5 * g5
+        if z1 is not None:
+            g0 = p02 + p03
+            g1 = p12 + p13
+            g2 = p22 + p23
+            g3 = p23 + p33
+            g4 = p24 + p34
+            g5 = p25 + p35
+            s = g2 + g3 + r1
+            y = z1 - x2 - x3
+            out = y * y > gate * s
+            reporting += 1
+            if out or win1:
+                win1 = ((win1 << 1) | out) & mask
+                if win1.bit_count() >= max_g:
+                    persistent += 1
+                else:
+                    bits |= _B_IMU1
+            else:
+                bits |= _B_IMU1
+            if out:
+                gated[1] += 1
+            else:
+                inv = 1.0 / s
+                ky = y * inv
+                x0 += g0 * ky
+                x1 += g1 * ky
+                x2 += g2 * ky
+                x3 += g3 * ky
+                x4 += g4 * ky
+                x5 += g5 * ky
+                k0 = g0 * inv
+                k1 = g1 * inv
+                k2 = g2 * inv
+                k3 = g3 * inv
+                k4 = g4 * inv
+                k5 = g5 * inv
+                p00 -= k0 * g0
+                p01 -= k0 * g1
+                p02 -= k0 * g2
+                p03 -= k0 * g3
+                p04 -= k0 * g4
+                p05 -= k0 * g5
+                p11 -= k1 * g1
+                p12 -= k1 * g2
+                p13 -= k1 * g3
+                p14 -= k1 * g4
+                p15 -= k1 * g5
+                p22 -= k2 * g2
+                p23 -= k2 * g3
+                p24 -= k2 * g4
+                p25 -= k2 * g5
+                p33 -= k3 * g3
+                p34 -= k3 * g4
+                p35 -= k3 * g5
+                p44 -= k4 * g4
+                p45 -= k4 * g5
+                p55 -= k5 * g5
+        if z2 is not None:
+            g0 = p02 + p04
+            g1 = p12 + p14
+            g2 = p22 + p24
+            g3 = p23 + p34
+            g4 = p24 + p44
+            g5 = p25 + p45
+            s = g2 + g4 + r2
+            y = z2 - x2 - x4
+            out = y * y > gate * s
+            reporting += 1
+            if out or win2:
+                win2 = ((win2 << 1) | out) & mask
+                if win2.bit_count() >= max_g:
+                    persistent += 1
+                else:
+                    bits |= _B_IMU2
+            else:
+                bits |= _B_IMU2
+            if out:
+                gated[2] += 1
+            else:
+                inv = 1.0 / s
+                ky = y * inv
+                x0 += g0 * ky
+                x1 += g1 * ky
+                x2 += g2 * ky
+                x3 += g3 * ky
+                x4 += g4 * ky
+                x5 += g5 * ky
+                k0 = g0 * inv
+                k1 = g1 * inv
+                k2 = g2 * inv
+                k3 = g3 * inv
+                k4 = g4 * inv
+                k5 = g5 * inv
+                p00 -= k0 * g0
+                p01 -= k0 * g1
+                p02 -= k0 * g2
+                p03 -= k0 * g3
+                p04 -= k0 * g4
+                p05 -= k0 * g5
+                p11 -= k1 * g1
+                p12 -= k1 * g2
+                p13 -= k1 * g3
+                p14 -= k1 * g4
+                p15 -= k1 * g5
+                p22 -= k2 * g2
+                p23 -= k2 * g3
+                p24 -= k2 * g4
+                p25 -= k2 * g5
+                p33 -= k3 * g3
+                p34 -= k3 * g4
+                p35 -= k3 * g5
+                p44 -= k4 * g4
+                p45 -= k4 * g5
+                p55 -= k5 * g5
+        counts = inputs.encoder_counts
+        enc_fused = False
+        if counts is not None:
+            c = 1.0 + x5
+            d = x0
+            g0 = c * p00 + d * p05
+            g1 = c * p01 + d * p15
+            g2 = c * p02 + d * p25
+            g3 = c * p03 + d * p35
+            g4 = c * p04 + d * p45
+            g5 = c * p05 + d * p55
+            s = c * g0 + d * g5 + self._r_enc
+            y = (counts + self._enc_half) * self._m_per_count - c * x0
+            out = y * y > gate * s
+            reporting += 1
+            if out or win4:
+                win4 = ((win4 << 1) | out) & mask
+                if win4.bit_count() >= max_g:
+                    persistent += 1
+                else:
+                    bits |= _B_ENC
+            else:
+                bits |= _B_ENC
+            if out:
+                gated[4] += 1
+            else:
+                pos_fix = enc_fused = True
+                inv = 1.0 / s
+                ky = y * inv
+                x0 += g0 * ky
+                x1 += g1 * ky
+                x2 += g2 * ky
+                x3 += g3 * ky
+                x4 += g4 * ky
+                x5 += g5 * ky
+                k0 = g0 * inv
+                k1 = g1 * inv
+                k2 = g2 * inv
+                k3 = g3 * inv
+                k4 = g4 * inv
+                k5 = g5 * inv
+                p00 -= k0 * g0
+                p01 -= k0 * g1
+                p02 -= k0 * g2
+                p03 -= k0 * g3
+                p04 -= k0 * g4
+                p05 -= k0 * g5
+                p11 -= k1 * g1
+                p12 -= k1 * g2
+                p13 -= k1 * g3
+                p14 -= k1 * g4
+                p15 -= k1 * g5
+                p22 -= k2 * g2
+                p23 -= k2 * g3
+                p24 -= k2 * g4
+                p25 -= k2 * g5
+                p33 -= k3 * g3
+                p34 -= k3 * g4
+                p35 -= k3 * g5
+                p44 -= k4 * g4
+                p45 -= k4 * g5
+                p55 -= k5 * g5
+        omega = inputs.wheel_omega_radps
+        if omega is not None:
+            c = self._inv_r
+            g0 = c * p01
+            g1 = c * p11
+            g2 = c * p12
+            g3 = c * p13
+            g4 = c * p14
+            g5 = c * p15
+            if -self._tach_min < omega < self._tach_min:
+                r = self._tach_zero2
+            else:
+                r = self._tach_frac2 * omega * omega + self._tach_abs2
+            s = c * g1 + r
+            y = omega - c * x1
             out = y * y > gate * s
             count_it = True
-            if kind == K_TACH and cfg.slip_detection:
-                a_ = cfg.slip_ewma_alpha
-                self._slip_ewma = (1.0 - a_) * self._slip_ewma + a_ * y / math.sqrt(s)
+            if cfg.slip_detection:
+                alpha = cfg.slip_ewma_alpha
+                ew = (1.0 - alpha) * self._slip_ewma + alpha * y / math.sqrt(s)
+                self._slip_ewma = ew
                 if self._slipping:
                     count_it = False
                     self._slip_ok_run = 0 if out else self._slip_ok_run + 1
-                    if (self._slip_ok_run >= cfg.slip_clear_steps
-                            and abs(self._slip_ewma) < cfg.slip_exit):
+                    if self._slip_ok_run >= cfg.slip_clear_steps and abs(ew) < cfg.slip_exit:
                         self._slipping = False
                         self._slip_rej_run = 0
                     out = True
                 else:
                     self._slip_rej_run = self._slip_rej_run + 1 if out else 0
-                    if (abs(self._slip_ewma) > cfg.slip_enter
-                            or self._slip_rej_run >= cfg.slip_reject_run):
+                    if abs(ew) > cfg.slip_enter or self._slip_rej_run >= cfg.slip_reject_run:
                         self._slipping = True
                         self._slip_ok_run = 0
                         count_it = False
                         out = True
             if count_it:
-                w = ((win[kind] << 1) | out) & mask
-                win[kind] = w
                 reporting += 1
-                if w.bit_count() >= max_g:
-                    persistent += 1
+                if out or win3:
+                    win3 = ((win3 << 1) | out) & mask
+                    if win3.bit_count() >= max_g:
+                        persistent += 1
+                    else:
+                        bits |= _B_TACH
                 else:
-                    bits |= 1 << kind  # bit positions follow ALL_SOURCES order
+                    bits |= _B_TACH
             if out:
-                self.gated[kind] += 1
-                continue
-            if kind == K_ENC:
-                pos_fix = True
-            inv = 1.0 / s
-            ky = y * inv
-            x0 += g0 * ky
-            x1 += g1 * ky
-            x2 += g2 * ky
-            x3 += g3 * ky
-            x4 += g4 * ky
-            x5 += g5 * ky
-            k0 = g0 * inv
-            k1 = g1 * inv
-            k2 = g2 * inv
-            k3 = g3 * inv
-            k4 = g4 * inv
-            k5 = g5 * inv
-            p00 -= k0 * g0
-            p01 -= k0 * g1
-            p02 -= k0 * g2
-            p03 -= k0 * g3
-            p04 -= k0 * g4
-            p05 -= k0 * g5
-            p11 -= k1 * g1
-            p12 -= k1 * g2
-            p13 -= k1 * g3
-            p14 -= k1 * g4
-            p15 -= k1 * g5
-            p22 -= k2 * g2
-            p23 -= k2 * g3
-            p24 -= k2 * g4
-            p25 -= k2 * g5
-            p33 -= k3 * g3
-            p34 -= k3 * g4
-            p35 -= k3 * g5
-            p44 -= k4 * g4
-            p45 -= k4 * g5
-            p55 -= k5 * g5
+                gated[3] += 1
+            elif self._tach_always or not enc_fused:
+                inv = 1.0 / s
+                ky = y * inv
+                x0 += g0 * ky
+                x1 += g1 * ky
+                x2 += g2 * ky
+                x3 += g3 * ky
+                x4 += g4 * ky
+                x5 += g5 * ky
+                k0 = g0 * inv
+                k1 = g1 * inv
+                k2 = g2 * inv
+                k3 = g3 * inv
+                k4 = g4 * inv
+                k5 = g5 * inv
+                p00 -= k0 * g0
+                p01 -= k0 * g1
+                p02 -= k0 * g2
+                p03 -= k0 * g3
+                p04 -= k0 * g4
+                p05 -= k0 * g5
+                p11 -= k1 * g1
+                p12 -= k1 * g2
+                p13 -= k1 * g3
+                p14 -= k1 * g4
+                p15 -= k1 * g5
+                p22 -= k2 * g2
+                p23 -= k2 * g3
+                p24 -= k2 * g4
+                p25 -= k2 * g5
+                p33 -= k3 * g3
+                p34 -= k3 * g4
+                p35 -= k3 * g5
+                p44 -= k4 * g4
+                p45 -= k4 * g5
+                p55 -= k5 * g5
 
+        self._win = [win0, win1, win2, win3, win4]
         self._x = [x0, x1, x2, x3, x4, x5]
         self._p = [p00, p01, p02, p03, p04, p05, p11, p12, p13, p14, p15,
                    p22, p23, p24, p25, p33, p34, p35, p44, p45, p55]
@@ -472,6 +630,68 @@ class PoseEstimator:
             reason,
             _SOURCE_SETS[bits],
         )
+
+    # ------------------------------------------------------------------ manoeuvres
+    def _maneuver(
+        self,
+        has_plan: bool,
+        has1: bool,
+        has2: bool,
+        nup: float,
+        nu1: float,
+        nu2: float,
+        p22: float,
+        p33: float,
+        p34: float,
+        p44: float,
+    ) -> float:
+        """Decide whether out-of-gate acceleration innovations are a real manoeuvre.
+
+        Returns the variance (m/s^2)^2 to add to the acceleration (0 = no manoeuvre): the
+        inverse-variance combination of the sources must be outside the gate and, with two or more
+        sources, the sources must agree with each other; a single source must persist for
+        ``maneuver_confirm_steps`` ticks.
+        """
+        gate = self._gate
+        r1, r2, rp = self._r_imu1, self._r_imu2, self._r_plan
+        wsum = nsum = 0.0
+        n_src = 0
+        consistent = True
+        if has_plan:
+            wsum += 1.0 / rp
+            nsum += nup / rp
+            n_src += 1
+        if has1:
+            wsum += 1.0 / r1
+            nsum += nu1 / r1
+            n_src += 1
+            if has_plan:
+                d = nu1 - nup
+                consistent = d * d <= gate * (p33 + r1 + rp)
+        if has2:
+            wsum += 1.0 / r2
+            nsum += nu2 / r2
+            n_src += 1
+            if has1:
+                d = nu1 - nu2
+                consistent = consistent and d * d <= gate * (p33 + p44 - 2.0 * p34 + r1 + r2)
+            elif has_plan:
+                d = nu2 - nup
+                consistent = consistent and d * d <= gate * (p44 + r2 + rp)
+        nuc = nsum / wsum
+        if nuc * nuc <= gate * (p22 + 1.0 / wsum):
+            self._acc_run = 0
+            return 0.0
+        if n_src >= 2:
+            if not consistent:
+                return 0.0
+        else:
+            self._acc_run += 1
+            if self._acc_run < self.config.maneuver_confirm_steps:
+                return 0.0
+        self._acc_run = 0
+        self.maneuvers += 1
+        return nuc * nuc
 
     # ------------------------------------------------------------------ strips
     def _declare_missed(self, x: float, v: float) -> None:

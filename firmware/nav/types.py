@@ -148,6 +148,9 @@ class PoseEstimatorConfig:
     tach_sigma_frac: float = 0.01
     tach_sigma_abs_radps: float = 0.05
     tach_min_omega_radps: float = 3.2  # below this the pulse timer reads 0
+    # "always" fuses the tach every tick; "backup" only when the encoder was not fused this tick
+    # (the tach is still checked every tick for slip and consistency)
+    tach_fusion: str = "backup"
     # absolute encoder z = N (1 + s) x / (2 pi R)
     encoder_sigma_counts: float = 1.0 / math.sqrt(12.0)
     encoder_half_count: bool = True  # counts are floor()ed: add half a count
@@ -189,6 +192,8 @@ class PoseEstimatorConfig:
         _check_window(self.innovation_window, self.innovation_max_gated)
         if self.accel_noise_model not in ("continuous", "piecewise"):
             raise ValueError(f"accel_noise_model: {self.accel_noise_model!r}")
+        if self.tach_fusion not in ("always", "backup"):
+            raise ValueError(f"tach_fusion: {self.tach_fusion!r}")
         if self.plan_mode not in ("always", "fallback", "off"):
             raise ValueError(f"plan_mode: {self.plan_mode!r}")
         if not 0.0 < self.strip_window_m < 0.5 * self.strip_spacing_m:

@@ -118,16 +118,24 @@ class Node:
         for reason, detail in self._active_emergencies.items():
             self._send_emergency(reason, detail)
 
-    def probe_devices(self) -> dict[str, bool]:
-        """Identify every device; a missing one is reported, never fatal."""
+    def probe_devices(self, t_ns: int | None = None) -> dict[str, bool]:
+        """Identify every device whose start-up time has passed; a missing one is reported,
+        never fatal. Devices still booting are probed by their poll task later."""
+        t = self.clock.now_ns() if t_ns is None else t_ns
         found = {}
         for dev_name, drv in self.devices.items():
-            ok = drv.try_probe()
-            found[dev_name] = ok
-            if not ok:
-                self.log.warning("%s: device %s missing: %s", self.name, dev_name,
-                                 drv.health.last_error)
+            if drv.probed or t < drv.startup_ns:
+                continue
+            found[dev_name] = self._probe_one(dev_name, drv, t)
         return found
+
+    def _probe_one(self, dev_name: str, drv: Any, t_ns: int) -> bool:
+        ok = drv.try_probe()
+        drv._last_recheck_ns = t_ns
+        if not ok:
+            self.log.warning("%s: device %s missing: %s", self.name, dev_name,
+                             drv.health.last_error)
+        return ok
 
     def device_task(self, dev_name: str, rate_hz: float, budget_us: float = 500) -> Task:
         """Poll one driver at ``rate_hz``; publish each new sample as topic ``dev_name``;
@@ -135,6 +143,11 @@ class Node:
         drv = self.devices[dev_name]
 
         def run(t_ns: int) -> None:
+            if not drv.probed:
+                if t_ns < drv.startup_ns:
+                    return  # still booting: nothing is expected of it yet
+                self._probe_one(dev_name, drv, t_ns)
+                return
             if drv.recheck_due(t_ns):
                 drv.check_config(t_ns)
             sample = drv.poll(t_ns)

@@ -284,7 +284,11 @@ class Bq769x0Model(RegisterFileModel):
     @property
     def source(self) -> CellSource:
         if self.source_name:
-            return self.world.parts[str(self.source_name)]  # type: ignore[return-value]
+            try:
+                return self.world.parts[str(self.source_name)]  # type: ignore[return-value]
+            except KeyError:
+                raise KeyError(f"{self.name}: cell_source {self.source_name!r} is not in "
+                               f"world.parts (have {sorted(self.world.parts)})") from None
         return self._fixed
 
     @property
@@ -464,6 +468,8 @@ class Bq769x0Model(RegisterFileModel):
         self._push_balance()
 
     def _push_balance(self) -> None:
+        if self.source_name and str(self.source_name) not in self.world.parts:
+            return  # the pack registers later; it starts with no bleed current
         mask = self.balance_mask
         amps = np.array([self.balance_current_a if mask >> (inp - 1) & 1 else 0.0
                          for inp in self.cell_inputs])

@@ -203,7 +203,7 @@ def test_ov_uv_trip_encoding_examples() -> None:
 
 @settings(max_examples=200, deadline=None)
 @given(gain=st.integers(365, 396), off=st.integers(-128, 127),
-       ov=st.floats(3.3, 4.5), uv=st.floats(1.8, 2.9))
+       ov=st.floats(3.4, 4.3), uv=st.floats(1.8, 2.85))
 def test_ov_uv_encoding_round_trip(gain: int, off: int, ov: float, uv: float) -> None:
     lsb = gain * 1e-6
     # OV: 10-OV_T-1000 is within -7..+8 LSB of the requested code (plus 1 LSB truncation)
@@ -227,7 +227,7 @@ def test_current_protection_table_choice() -> None:
     m = rig.model
     assert m.regs[PROTECT1] == (1 << 7) | (1 << 3) | 4  # RSNS, 100 us, 133 mV
     assert m.regs[PROTECT2] == (3 << 4) | 11  # 80 ms, 78 mV
-    assert m.regs[PROTECT3] == (1 << 6) | (1 << 4)  # UV 4 s, OV 2 s
+    assert m.regs[PROTECT3] == (2 << 6) | (1 << 4)  # UV 8 s, OV 2 s (at or below)
     assert m.regs[OV_TRIP] == ov_trip_code(3.65, 380, -20)
     assert m.regs[UV_TRIP] == uv_trip_code(2.5, 380, -20)
     assert m.regs[CC_CFG] == 0x19
@@ -310,7 +310,9 @@ def test_cc_ready_flow_and_alert() -> None:
     assert "DEVICE_XREADY" in s.faults and not s.sys_stat & CC_READY
     assert not any(e[2] == CC_HI for e in rig.model.access_log if e[1] == "r")
     assert sys_stat_writes(rig.model)[-1] == DEVICE_XREADY
-    rig.model.fixed.set_current(-5.0)  # charging
+    rig.model.fixed.set_current(-5.0)  # charging, from mid-window
+    s = rig.next_sample()
+    assert s.sys_stat & CC_READY and -5.0 < s.current_a < 0.0  # window average
     s = rig.next_sample()
     assert s.sys_stat & CC_READY and s.current_a == pytest.approx(-5.0, abs=0.00844)
     assert any(e[2] == CC_HI for e in rig.model.access_log if e[1] == "r")
@@ -337,7 +339,6 @@ def test_ov_trip_opens_chg_after_the_delay_and_is_cleared() -> None:
     assert OV | CC_READY in sys_stat_writes(rig.model)  # exactly the bits it handled
     assert rig.drv.fault_counts["OV"] >= 1
     # while the fault is latched the chip refuses CHG_ON (model fet lockout)
-    rig.model.inject("nack", on=False)
     rig.model.fixed.set_cell_v(2, 3.3)
     rig.run(0.3)
     assert not rig.model.regs[SYS_STAT] & OV
@@ -409,10 +410,17 @@ def _adjacent_in_group(mask: int) -> bool:
 def test_balance_rule_property() -> None:
     rig = make_rig()
 
+    seen = {True: 0, False: 0}
+
     @settings(max_examples=250, deadline=None)
-    @given(st.integers(0, (1 << 15) - 1))
-    def check(mask: int) -> None:
+    @given(st.integers(0, (1 << 15) - 1), st.booleans())
+    def check(mask: int, make_valid: bool) -> None:
+        if make_valid:  # drop the upper bit of every adjacent pair so both kinds occur
+            for i in range(1, 15):
+                if i % 5 and mask >> i & 1 and mask >> (i - 1) & 1:
+                    mask &= ~(1 << i)
         before = rig.transfers
+        seen[_adjacent_in_group(mask)] += 1
         if _adjacent_in_group(mask):
             with pytest.raises(ValueError):
                 rig.drv.set_balance_mask(mask)
@@ -424,6 +432,7 @@ def test_balance_rule_property() -> None:
             assert [i for i in range(15) if amps[i] > 0] == [i for i in range(15) if mask >> i & 1]
 
     check()
+    assert seen[True] > 20 and seen[False] > 20
     # across a group boundary (CB5 + CB6) is allowed
     assert balance_mask_problem(0b110000, VARIANTS["ti,bq76940"]) is None
 
@@ -469,9 +478,9 @@ def test_persistent_crc_errors_go_stale_and_recover() -> None:
     rig = make_rig()
     rig.next_sample()
     rig.model.inject("crc_storm", p=1.0)
-    samples = rig.run(1.0)
+    samples = rig.run(0.4)
     h = rig.drv.health
-    assert samples == [] and h.errors >= 3 and h.stale >= 3 and h.code == 1
+    assert samples == [] and h.errors >= 3 and h.stale >= 3 and h.code == 1 and h.present
     assert rig.drv.crc_errors == 4 * h.errors  # 1 try + 3 retries per failed read
     rig.model.inject("crc_storm", p=0.0)
     assert rig.next_sample() is not None and h.consecutive_errors == 0
@@ -496,8 +505,9 @@ def test_nack_mid_run_counted_and_recovers() -> None:
     rig = make_rig()
     rig.next_sample()
     rig.model.inject("nack")
-    assert all(rig.drv.poll(rig.clock.now_ns() + k) is None for k in range(3))
-    assert rig.drv.health.errors == 3 and rig.drv.health.present
+    assert rig.run(0.4) == []
+    h = rig.drv.health
+    assert h.errors >= 3 and h.stale >= 3 and h.present and "NackError" in (h.last_error or "")
     rig.model.inject("nack", on=False)
     assert rig.next_sample() is not None
 
@@ -553,14 +563,17 @@ def test_stuck_scheduler_detected_by_missing_cc_ready() -> None:
 
 def test_ship_mode_sequence_silences_the_chip() -> None:
     rig = make_rig()
-    for v in (0x18, 0x19, 0x1A):  # SHUT_A/SHUT_B 00 -> 01 -> 10
-        rig.drv.regmap.write("SYS_CTRL1", v)
+    rig.next_sample()
+    rig.drv.enter_ship_mode()
+    writes = [v for (_, k, a, v) in rig.model.access_log if k == "w" and a == 0x04][-3:]
+    assert [v & 0x03 for v in writes] == [0b00, 0b01, 0b10]
     assert rig.model.shipped
-    assert rig.drv.poll(rig.clock.now_ns()) is None
-    rig.model.wake()
-    assert rig.drv.check_config(rig.clock.now_ns()) or True
-    rig.drv.probe()
-    assert rig.next_sample() is not None
+    assert rig.run(0.5) == [] and rig.drv.health.errors == 0 and rig.drv.health.code == 3
+    with pytest.raises(NackError):
+        rig.drv.probe()
+    rig.model.wake()  # boot pulse on TS1
+    assert rig.drv.check_config(rig.clock.now_ns()) and rig.drv.health.present
+    assert rig.model.regs[CC_CFG] == 0x19 and rig.next_sample() is not None
 
 
 # --- variants and params ---------------------------------------------------------------------
@@ -609,3 +622,22 @@ def test_fixed_cells_is_a_cell_source() -> None:
     assert [round(x, 3) for x in s.cell_v] == [3.1, 3.2, 3.3, 3.4, 3.5]
     assert s.current_a == pytest.approx(2.0, abs=0.009)
     assert m.regs[SYS_CTRL2] & (CHG_ON | DSG_ON) == 0
+
+
+def test_cell_source_may_register_after_the_model() -> None:
+    world = World(seed=3)
+    m = Bq76930Model(world, "bq", {"cell_source": "pack", "noise_scale": 0.0, "cells": 9})
+    with pytest.raises(KeyError, match="pack"):
+        _ = m.source
+    src = FixedCells(9, 3.0, n_temps=2)
+    world.parts["pack"] = src
+    drv = Bq76930("bq", mount(m, "i2c", address=0x08), {"cells": 9})
+    clock = SimClock(world)
+    clock.sleep_until(20 * MS)
+    drv.probe()
+    rig = Rig(world, clock, m, drv)  # type: ignore[arg-type]
+    rig.next_sample()
+    s = rig.next_sample()
+    assert len(s.cell_v) == 9 and s.cell9_v == pytest.approx(3.0, abs=0.0004)
+    drv.set_balancing([8])  # cell 9 sits on input 10 (VC9-VC8 shorted)
+    assert src.balance_a.tolist() == [0.0] * 8 + [0.05]

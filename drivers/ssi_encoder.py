@@ -1,0 +1,244 @@
+"""Absolute optical encoder with an SSI interface, read as an SPI transfer.
+
+Facts: sensor_facts §10 ([SSI-F §10], citing [POSITAL-SSI], [NI-SSI], [CALT-SSI]).
+
+SSI on an SPI controller, bit alignment (this is exactly what the model produces):
+- Clock and data idle high. The first falling clock edge latches the position; the MSB appears
+  after the first rising edge, then one bit per rising edge; n bits need n + 1 clocks; after the
+  LSB the data line goes low until the monoflop time t_m expires [SSI-F §10].
+- The controller runs SPI mode 2 (CPOL = 1: clock idles high; CPHA = 0: sample on the leading,
+  falling, edge). The bit sampled on the first falling edge is therefore the idle-high line: a
+  leading 1 that carries no data. Received bit 0 = 1 (start), bits 1..n = the word MSB first,
+  bit n+1 = 0 (monoflop low), and the rest of the last byte 0. One transfer clocks
+  ceil((n + 2) / 8) bytes, MSB first. With ``double_transmission`` the encoder repeats the word
+  straight after the LSB (2n + 1 clocks, [SSI-F §10]) and the two copies must agree.
+- The word is [multi-turn bits | single-turn bits | error bit (optional) | parity bit (optional)];
+  the position field (multi-turn and single-turn together) is Gray or binary coded (``code``);
+  the parity bit (``parity`` even/odd/none) covers every word bit before it; the error bit
+  (``error_bit``, active high unless ``error_active_high`` is False) is the optional trailing
+  error / power-fail flag some encoders send [SSI-F §10]. This layout and the bit polarities are
+  vendor specific (UNVERIFIED): they are params.
+- Gray -> binary is the prefix XOR b = g ^ (g >> 1) ^ (g >> 2) ... [SSI-F §10].
+- Reads must be at least t_m apart (``monoflop_ns``, 25 us per [NI-SSI]): the probe read is
+  followed by one idle poll, and polls closer than t_m return None.
+
+Counting: ``counts_per_rev`` (default 2**st_bits) single-turn counts, ``mt_bits`` multi-turn bits.
+``total_counts`` is unwrapped across polls modulo counts_per_rev * 2**mt_bits: each reading is
+placed nearest to the count predicted from the last speed estimate, so it stays right at any speed
+as long as the speed changes by less than half a revolution per poll interval (for a single-turn
+encoder without that aid it would need less than half a revolution per poll).
+
+Frame checks, each a counted error with the sample stale: start bit not 1 or monoflop bit not 0
+(``FrameError``), parity or double-transmission mismatch (``CrcError``), error bit set
+(``EncoderFaultError``), a single-turn value >= counts_per_rev (``FrameError``).
+
+What "probe" means: SSI has no identity. The probe clocks one frame and requires the frame checks
+to pass; a data line that stays high for the whole frame (RS-422 receiver fail-safe with nothing
+connected) raises ``EncoderMissingError``. A stuck encoder (same frame every read) cannot be told
+from a standstill; a silent reset has no configuration to lose (``check_config`` is a no-op).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from drivers.base import Driver, DriverError
+from hal.errors import CrcError
+
+
+class FrameError(DriverError):
+    """The SSI frame is not framed as expected (start / monoflop bits, value range)."""
+
+
+class EncoderMissingError(DriverError):
+    """The data line never leaves its idle level: no encoder on the line."""
+
+
+class EncoderFaultError(DriverError):
+    """The encoder's own error bit is set."""
+
+
+def gray_to_binary(g: int) -> int:
+    """Prefix XOR [SSI-F §10]: b = g ^ (g >> 1) ^ (g >> 2) ..."""
+    b = g
+    shift = g >> 1
+    while shift:
+        b ^= shift
+        shift >>= 1
+    return b
+
+
+def binary_to_gray(b: int) -> int:
+    """g = b ^ (b >> 1) [SSI-F §10]."""
+    return b ^ (b >> 1)
+
+
+def parity_bit(bits: int, even: bool = True) -> int:
+    """The bit that makes the count of ones even (or odd)."""
+    ones = bin(bits).count("1") & 1
+    return ones if even else ones ^ 1
+
+
+@dataclass(frozen=True, slots=True)
+class SsiWordLayout:
+    """Where the fields sit in the n-bit SSI word (MSB first)."""
+
+    st_bits: int
+    mt_bits: int = 0
+    error_bit: bool = False
+    parity: str = "none"
+
+    @property
+    def position_bits(self) -> int:
+        return self.st_bits + self.mt_bits
+
+    @property
+    def n_bits(self) -> int:
+        return self.position_bits + int(self.error_bit) + int(self.parity != "none")
+
+
+@dataclass(frozen=True, slots=True)
+class SsiEncoderSample:
+    t_ns: int  # poll time: the position is latched by the transfer's first clock edge
+    angle_rad: float  # single-turn angle, 0 .. 2 pi
+    total_counts: int  # unwrapped multi-turn count since power-up / from the multi-turn bits
+    revolutions: int  # floor(total_counts / counts_per_rev)
+    omega_radps: float  # from the change of total_counts between polls
+    raw: int  # the decoded position field (binary)
+
+
+class SsiEncoder(Driver):
+    compatible: ClassVar[tuple[str, ...]] = ("generic,ssi_encoder",)
+    #: 200 Hz: position updates for the pose filter; a 25-bit frame at 1 MHz takes ~30 us plus
+    #: the monoflop time, so far faster reads are possible if needed
+    default_rate_hz: ClassVar[float] = 200.0
+
+    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+        super().__init__(name, handle, params)
+        p = self.params
+        self.layout = SsiWordLayout(st_bits=int(p.get("st_bits", 13)),
+                                    mt_bits=int(p.get("mt_bits", 0)),
+                                    error_bit=bool(p.get("error_bit", False)),
+                                    parity=str(p.get("parity", "none")))
+        if self.layout.parity not in ("none", "even", "odd"):
+            raise DriverError(f"{name}: parity must be none, even or odd")
+        if self.layout.st_bits < 1 or self.layout.mt_bits < 0:
+            raise DriverError(f"{name}: st_bits >= 1 and mt_bits >= 0 required")
+        self.counts_per_rev = int(p.get("counts_per_rev", 1 << self.layout.st_bits))
+        if not 2 <= self.counts_per_rev <= 1 << self.layout.st_bits:
+            raise DriverError(f"{name}: counts_per_rev must fit in {self.layout.st_bits} bits")
+        self.code = str(p.get("code", "gray"))
+        if self.code not in ("gray", "binary"):
+            raise DriverError(f"{name}: code must be gray or binary")
+        self.error_active_high = bool(p.get("error_active_high", True))
+        self.double_transmission = bool(p.get("double_transmission", False))
+        self.check_monoflop_bit = bool(p.get("check_monoflop_bit", True))
+        self.spi_mode = int(p.get("spi_mode", 2))
+        self.monoflop_ns = int(p.get("monoflop_ns", 25_000))
+        n = self.layout.n_bits
+        self.frame_bits = 1 + n * (2 if self.double_transmission else 1) + int(
+            self.check_monoflop_bit)
+        self.frame_bytes = (self.frame_bits + 7) // 8
+        self.modulus = self.counts_per_rev << self.layout.mt_bits
+        self.frames = 0
+        self._last_read_ns: int | None = None
+        self._total: int | None = None
+        self._total_t_ns: int | None = None
+        self._counts_per_ns = 0.0
+
+    # frame decoding ---------------------------------------------------------------------
+    def read_frame(self) -> int:
+        """One SSI transfer; returns the absolute count (0 .. modulus-1) after every check."""
+        rx = self.handle.transfer(bytes(self.frame_bytes))
+        bits = int.from_bytes(rx, "big")
+        total_bits = 8 * self.frame_bytes
+        if bits == (1 << total_bits) - 1:
+            raise EncoderMissingError(f"{self.name}: data line high for the whole frame")
+
+        def field(start: int, width: int) -> int:
+            return (bits >> (total_bits - start - width)) & ((1 << width) - 1)
+
+        if field(0, 1) != 1:
+            detail = "data line low" if bits == 0 else "start bit 0 (read inside the monoflop time?)"
+            raise FrameError(f"{self.name}: {detail}")
+        n = self.layout.n_bits
+        word = field(1, n)
+        pos_next = 1 + n
+        if self.double_transmission:
+            again = field(1 + n, n)
+            if again != word:
+                raise CrcError(f"{self.name}: double transmission {word:#x} != {again:#x}")
+            pos_next += n
+        if self.check_monoflop_bit and field(pos_next, 1) != 0:
+            raise FrameError(f"{self.name}: no monoflop low after the LSB (bit count wrong?)")
+        return self.decode_word(word)
+
+    def decode_word(self, word: int) -> int:
+        lay = self.layout
+        rest = word
+        if lay.parity != "none":
+            par = rest & 1
+            rest >>= 1
+            if parity_bit(rest, even=lay.parity == "even") != par:
+                raise CrcError(f"{self.name}: SSI parity error in word {word:#x}")
+        if lay.error_bit:
+            err = rest & 1
+            rest >>= 1
+            if bool(err) == self.error_active_high:
+                raise EncoderFaultError(f"{self.name}: encoder error bit set")
+        pos = gray_to_binary(rest) if self.code == "gray" else rest
+        st = pos & ((1 << lay.st_bits) - 1)
+        mt = pos >> lay.st_bits
+        if st >= self.counts_per_rev:
+            raise FrameError(f"{self.name}: single-turn {st} >= {self.counts_per_rev} counts")
+        self.frames += 1
+        return mt * self.counts_per_rev + st
+
+    # driver ---------------------------------------------------------------------------------
+    def _probe(self) -> None:
+        self.handle.mode = self.spi_mode
+        self._total = None
+        count = self.read_frame()
+        self._accept(count, None)
+
+    def _configure(self) -> None:
+        self._last_read_ns = None  # the probe read's monoflop time must pass first
+
+    def _accept(self, count: int, t_ns: int | None) -> int:
+        if self._total is None or t_ns is None or self._total_t_ns is None:
+            total = count if self._total is None else self._nearest(count, self._total)
+        else:
+            predicted = self._total + self._counts_per_ns * (t_ns - self._total_t_ns)
+            total = self._nearest(count, predicted)
+            dt = t_ns - self._total_t_ns
+            if dt > 0:
+                self._counts_per_ns = (total - self._total) / dt
+        self._total, self._total_t_ns = total, t_ns
+        return total
+
+    def _nearest(self, count: int, predicted: float) -> int:
+        m = self.modulus
+        return count + m * round((predicted - count) / m)
+
+    def _step(self, t_ns: int) -> SsiEncoderSample | None:
+        if self._last_read_ns is None:
+            self._last_read_ns = t_ns
+            return None
+        if t_ns - self._last_read_ns < self.monoflop_ns:
+            return None
+        self._last_read_ns = t_ns
+        count = self.read_frame()
+        total = self._accept(count, t_ns)
+        st = count % self.counts_per_rev
+        return SsiEncoderSample(
+            t_ns=t_ns, angle_rad=st * 2 * math.pi / self.counts_per_rev, total_counts=total,
+            revolutions=total // self.counts_per_rev,
+            omega_radps=self._counts_per_ns * 1e9 * 2 * math.pi / self.counts_per_rev,
+            raw=count)
+
+    def resolution(self, quantity: str) -> float:
+        if quantity == "angle_rad":
+            return 2 * math.pi / self.counts_per_rev
+        raise KeyError(quantity)
