@@ -78,18 +78,19 @@ def _sim_handle(pod: Any, board: BoardFile, dev: DeviceCfg, model: Any) -> Any:
 
 
 def build_sim(seed: int, board_names: list[str] | None = None,
-              world_setup: Any = None, pacer: Any = None,
+              world_config: dict[str, Any] | None = None, pacer: Any = None,
               node_params: dict[str, dict[str, Any]] | None = None) -> Assembly:
-    """All five boards' nodes on one simulated pod. ``world_setup(pod)`` lets the caller
-    configure the world (track, physics, peers) before devices are mounted."""
+    """All five boards' nodes on one simulated pod. ``world_config`` (plain data: track,
+    pod, packs, profile) configures the world, its packs and peers before devices are
+    mounted."""
     from sim_backend.models.registry import model_classes
     from sim_backend.pod import SimPod
+    from sim_backend.setup import configure_world
 
     boards = load_boards(list(board_names or SIM_BOARDS), "sim")
     dictionary = MessageDictionary()
     pod = SimPod(seed=seed, bitrate=dictionary.bitrate, pacer=pacer)
-    if world_setup is not None:
-        world_setup(pod)
+    pod_parts = configure_world(pod, dict(world_config or {}))
     drivers = driver_classes()
     models = model_classes()
     nodes: list[Node] = []
@@ -112,7 +113,8 @@ def build_sim(seed: int, board_names: list[str] | None = None,
             nodes.append(NODE_CLASSES[node_name](ctx))
     order = {"power": 0, "rear": 1, "front": 2, "nav": 3, "vehicle": 4}
     nodes.sort(key=lambda n: order.get(n.name, 9))
-    return Assembly(clock=pod.clock, nodes=nodes, boards=boards, sim=pod)
+    return Assembly(clock=pod.clock, nodes=nodes, boards=boards, sim=pod,
+                    extras={"parts": pod_parts})
 
 
 def build_linux(board_file: str) -> Assembly:

@@ -28,7 +28,9 @@ probe reads the stream and requires at least one complete binary frame: no bytes
 sensor is missing (``SensorSilentError``); bytes that never form a frame (e.g. the sensor was left
 in ASCII mode [ILD-MAN p61], or the baud rate is wrong) -> ``WrongStreamError``.
 
-Faults: no bytes for ``timeout_ns`` -> a counted error each poll (stale); a gap of at least
+Faults: no bytes for ``timeout_ns`` (20 ms) -> one counted error for the silence, every later
+silent poll stale; no bytes for ``lost_timeout_ns`` (1 s) -> the sensor is reported missing and
+re-probed by ``check_config`` until it streams again. A gap of at least
 ``restart_gap_ns`` followed by a resumed stream is reported by ``check_config`` as a silent reset
 (the sensor rebooted, e.g. a power glitch; a cable dropout looks the same), counted in
 ``health.resets`` and the parser re-initialised. Stuck: ``stuck_after_frames`` identical valid
@@ -174,10 +176,12 @@ class OptoNcdt1700(Driver):
         self.frame_wire_ns = int(2 * BITS_PER_BYTE * 1e9 / baud)
         self.timeout_ns = int(p.get("timeout_ns", 20_000_000))
         self.restart_gap_ns = int(p.get("restart_gap_ns", 50_000_000))
+        self.lost_timeout_ns = int(p.get("lost_timeout_ns", 1_000_000_000))
         self.stuck_after_frames = int(p.get("stuck_after_frames", 250))
         self.stats = Ild1700Stats()
         self.parser = FrameParser(self.stats)
         self._last_data_ns: int | None = None
+        self._silence_reported = False
         self._restart_seen = False
         self._last_valid: int | None = None
         self._same = 0
@@ -193,8 +197,9 @@ class OptoNcdt1700(Driver):
                 f"{self.name}: {len(data)} bytes but no binary frame (ASCII mode or wrong baud?)")
 
     def _configure(self) -> None:
-        self.parser.reset()
+        # the parser keeps its alignment: the probe (or the resumed stream) has just set it
         self._last_data_ns = None
+        self._silence_reported = False
         self._restart_seen = False
         self._last_valid = None
         self._same = 0
@@ -212,10 +217,18 @@ class OptoNcdt1700(Driver):
         if not data:
             if self._last_data_ns is None:
                 self._last_data_ns = t_ns
-            elif t_ns - self._last_data_ns > self.timeout_ns:
-                raise SensorSilentError(
-                    f"{self.name}: no data for {(t_ns - self._last_data_ns) / 1e6:.0f} ms")
+                return None
+            silent_ns = t_ns - self._last_data_ns
+            if silent_ns > self.lost_timeout_ns:
+                self.health.present = False  # re-probed at the check_config rate
+                raise SensorSilentError(f"{self.name}: no data for {silent_ns / 1e6:.0f} ms")
+            if silent_ns > self.timeout_ns:
+                if not self._silence_reported:
+                    self._silence_reported = True
+                    raise SensorSilentError(f"{self.name}: no data for {silent_ns / 1e6:.0f} ms")
+                self.health.stale += 1
             return None
+        self._silence_reported = False
         if self._last_data_ns is not None and t_ns - self._last_data_ns >= self.restart_gap_ns:
             self._restart_seen = True
             self.parser.reset()  # a restart cuts the frame in flight

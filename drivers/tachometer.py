@@ -10,8 +10,9 @@ pulse gives the period since the previous pulse t_0 (the period method). Many pu
 is counting with an exact gate (no +-1 pulse quantisation). The interval t_0 -> t_1 is left out
 when later ones exist because it may straddle a change of speed that they already show. When a poll brings no pulse the
 speed cannot be higher than one pitch over the time since the last pulse: once that time exceeds
-``decay_factor`` (1.5) times the last period, a sample with that upper bound is published (so a
-decelerating wheel reads down towards zero instead of holding its last value), and after
+``decay_factor`` (2.5) times the last period, a sample with that upper bound is published (so a
+decelerating wheel reads down towards zero instead of holding its last value; 2.5 rather than 1
+so that one missed pulse does not produce a false bound), and after
 ``standstill_timeout_ns`` without a pulse omega is 0 (published once on entering standstill,
 also at start-up when no pulse came within the timeout).
 A poll with nothing new returns None: a consumer keeps the latest sample.
@@ -75,7 +76,7 @@ class Tachometer(Driver):
         self.min_period_ns = int(p.get("min_period_ns", self.step_rad / self.max_omega * 1e9))
         self.max_alpha = float(p.get("max_alpha_radps2", 400.0))
         self.standstill_timeout_ns = int(p.get("standstill_timeout_ns", 1_000_000_000))
-        self.decay_factor = float(p.get("decay_factor", 1.5))
+        self.decay_factor = float(p.get("decay_factor", 2.5))
         self.timestamp_resolution_ns = float(p.get("timestamp_resolution_ns", 1000.0))
         self.pulses = 0
         self.glitches = 0

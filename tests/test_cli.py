@@ -96,6 +96,18 @@ def test_bad_input_one_line_exit_2(tmp_path: Path, args: list[str], needle: str)
     assert not out.exists() and not list(tmp_path.iterdir())
 
 
+def test_out_is_a_file_or_not_empty(tmp_path: Path) -> None:
+    f = tmp_path / "afile"
+    f.write_text("x")
+    r = hil("--duration", "1", "--out", str(f))
+    assert r.returncode == 2 and "not a directory" in r.stderr and "Traceback" not in r.stderr
+    d = tmp_path / "full"
+    d.mkdir()
+    (d / "keep").write_text("mine")
+    r = hil("--duration", "1", "--out", str(d))
+    assert r.returncode == 2 and "not empty" in r.stderr and (d / "keep").read_text() == "mine"
+
+
 def test_bad_scenario_file(tmp_path: Path) -> None:
     p = tmp_path / "bad.yaml"
     p.write_text("name: bad\nduration_s: 0\n")

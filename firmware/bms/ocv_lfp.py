@@ -74,6 +74,8 @@ class OcvCurve:
         self._a1 = np.r_[d[0], d[:-1], d[-1]]
         self._a2 = np.r_[0.0, (3.0 * sec - 2.0 * d[:-1] - d[1:]) / h, 0.0]
         self._a3 = np.r_[0.0, (d[:-1] + d[1:] - 2.0 * sec) / h**2, 0.0]
+        # (pieces, 4) coefficient rows and the piece origin, for a single gather
+        self._coef = np.column_stack((self._a0, self._a1, self._a2, self._a3, self._base))
 
     def _piece(self, soc: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         s = np.asarray(soc, dtype=float)
@@ -90,12 +92,13 @@ class OcvCurve:
         j, u = self._piece(soc)
         return self._a1[j] + u * (2.0 * self._a2[j] + 3.0 * self._a3[j] * u)
 
-    def ocv_and_slope(self, soc: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-        """Both at once (one table look-up)."""
-        j, u = self._piece(soc)
-        a1, a2, a3 = self._a1[j], self._a2[j], self._a3[j]
-        v = self._a0[j] + u * (a1 + u * (a2 + u * a3))
-        g = a1 + u * (2.0 * a2 + 3.0 * a3 * u)
+    def ocv_and_slope(self, soc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """OCV and slope at once, with a single table look-up (the EKF's hot path)."""
+        c = self._coef[self.soc_points.searchsorted(soc, "right")].T
+        u = soc - c[4]
+        a3u = c[3] * u
+        v = c[0] + u * (c[1] + u * (c[2] + a3u))
+        g = c[1] + u * (2.0 * c[2] + 3.0 * a3u)
         return v, g
 
     def soc_from_ocv(self, ocv_v: np.ndarray | float, iterations: int = 48) -> np.ndarray:

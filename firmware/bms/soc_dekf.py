@@ -88,6 +88,8 @@ class DekfConfig:
     #: parameters are clipped to [lo, hi] times their nominal value
     param_bounds_rel: tuple[float, float] = (0.3, 3.0)
     capacity_bounds_rel: tuple[float, float] = (0.7, 1.3)
+    #: Gauss-Newton iterations of the state measurement update (1 = plain EKF)
+    state_update_iterations: int = 3
     # -- innovation-driven SOC covariance recovery (see module docstring)
     adaptive_soc: bool = True
     nis_time_constant_s: float = 20.0
@@ -97,7 +99,11 @@ class DekfConfig:
 
 
 class SocDekf:
-    """Dual EKF SOC estimator for ``n_cells`` cells."""
+    """Dual EKF SOC estimator for ``n_cells`` cells.
+
+    Internally every array keeps the cell index last (state ``(nx, N)``, covariances
+    ``(nx, nx, N)``), so each line of the filter is one numpy operation over all cells.
+    """
 
     def __init__(
         self,
@@ -110,14 +116,14 @@ class SocDekf:
         if cfg.n_rc not in (1, 2):
             raise ValueError("n_rc must be 1 or 2")
         self.config = cfg
-        self.n_cells = int(n_cells)
+        self.n_cells = n = int(n_cells)
         self.ocv = ocv if ocv is not None else LFP_OCV
-        n, nx = self.n_cells, 1 + cfg.n_rc
-        self.nx = nx
-        self._x = np.zeros((n, nx))
-        self._px = np.zeros((n, nx, nx))
+        self.nx = nx = 1 + cfg.n_rc
+        self._x = np.zeros((nx, n))
+        self._px = np.zeros((nx, nx, n))
         self.reset_soc(initial_soc, cfg.soc_std0)
-        self._theta = np.tile([cfg.r0_ohm, cfg.r1_ohm, cfg.capacity_ah], (n, 1))
+        nominal = np.array([cfg.r0_ohm, cfg.r1_ohm, cfg.capacity_ah])
+        self._theta = np.repeat(nominal[:, None], n, axis=1)
         p0 = np.array([cfg.r0_std0_ohm, cfg.r1_std0_ohm, cfg.capacity_std0_ah]) ** 2
         q_th = np.array(
             [
@@ -129,19 +135,20 @@ class SocDekf:
         if not cfg.estimate_params:
             p0[:] = 0.0
             q_th[:] = 0.0
-        self._p_theta = np.tile(np.diag(p0), (n, 1, 1))
-        self._q_theta_per_s = q_th
-        nominal = self._theta[0].copy()
+        self._p_theta = np.repeat(np.diag(p0)[:, :, None], n, axis=2)
+        self._q_theta = np.diag(q_th)[:, :, None]
         lo_r, hi_r = cfg.param_bounds_rel
         lo_q, hi_q = cfg.capacity_bounds_rel
-        self._theta_lo = nominal * np.array([lo_r, lo_r, lo_q])
-        self._theta_hi = nominal * np.array([hi_r, hi_r, hi_q])
-        # d x / d theta of the posterior state, per cell: (n, nx, 3)
-        self._dxdth = np.zeros((n, nx, 3))
+        self._theta_lo = (nominal * np.array([lo_r, lo_r, lo_q]))[:, None]
+        self._theta_hi = (nominal * np.array([hi_r, hi_r, hi_q]))[:, None]
+        # sensitivity of the posterior state to theta: (nx, 3, N)
+        self._dxdth = np.zeros((nx, 3, n))
         self._nis_avg = np.ones(n)
-        self._q_rc = np.full(cfg.n_rc, cfg.v_rc_random_walk_v_per_sqrt_s**2)
+        q_x = np.zeros(nx)
+        q_x[1:] = cfg.v_rc_random_walk_v_per_sqrt_s**2
+        self._q_rc = np.diag(q_x)[:, :, None]
+        self._h = np.full((nx, n), -1.0)
         self._dt_cache = -1.0
-        self._diag = np.arange(nx)
         self._i_last = 0.0
         self._i_env = 0.0
         self.innovation_v = np.zeros(n)
@@ -151,14 +158,13 @@ class SocDekf:
     # ----------------------------------------------------------------- set-up
     def reset_soc(self, soc: float | np.ndarray, std: float | np.ndarray) -> None:
         """Restart the state filter at ``soc`` (fraction) with 1-sigma ``std``; the RC
-        voltages restart at 0 with their configured prior."""
-        n = self.n_cells
+        voltages restart at 0 with their configured prior (a pack that has rested)."""
         self._x[:] = 0.0
-        self._x[:, 0] = np.broadcast_to(np.asarray(soc, dtype=float), (n,))
+        self._x[0] = soc
         self._px[:] = 0.0
-        self._px[:, 0, 0] = np.broadcast_to(np.asarray(std, dtype=float) ** 2, (n,))
+        self._px[0, 0] = np.asarray(std, dtype=float) ** 2
         for j in range(1, self.nx):
-            self._px[:, j, j] = self.config.v_rc_std0_v**2
+            self._px[j, j] = self.config.v_rc_std0_v**2
 
     def init_from_rest_voltages(self, cell_voltages_v: np.ndarray) -> None:
         """Initialise SOC from relaxed (rest) voltages through the inverse OCV; the prior
@@ -172,11 +178,12 @@ class SocDekf:
     def _transition(self, dt_s: float) -> np.ndarray:
         if dt_s != self._dt_cache:
             cfg = self.config
-            taus = (cfg.tau1_s, cfg.tau2_s)[: cfg.n_rc]
+            taus = np.array((cfg.tau1_s, cfg.tau2_s)[: cfg.n_rc])
             a = np.ones(self.nx)
-            a[1:] = np.exp(-dt_s / np.array(taus))
+            a[1:] = np.exp(-dt_s / taus)
             self._a = a
-            self._aa = np.outer(a, a)
+            self._aa = np.outer(a, a)[:, :, None]
+            self._a_col = a[:, None, None]
             self._dt_cache = dt_s
         return self._a
 
@@ -192,143 +199,158 @@ class SocDekf:
         """One predict + update of every cell's state and parameter filters.
 
         ``cell_voltages_v``: measured cell voltages (V); ``current_a``: pack current (A,
-        + = discharge), taken as the mean over the last ``dt_s`` and as the present value;
+        + = discharge) at the sample; ``dt_s``: time since the previous step;
         ``extra_current_a``: per-cell extra drain the firmware knows of (balancing bleed);
         ``mean_current_a``: the mean pack current over the interval if known (a coulomb
         counter), used for the time update instead of ``current_a``.
-        Returns the SOC array (a view; copy it to keep it)."""
+        Returns a view of the SOC array (copy it to keep it)."""
         cfg = self.config
         v_meas = np.asarray(cell_voltages_v, dtype=float)
-        extra = np.asarray(extra_current_a, dtype=float)
         i_now = float(current_a)
-        i = np.broadcast_to(i_now + extra, (self.n_cells,))
-        i_prop = i if mean_current_a is None else np.broadcast_to(
-            float(mean_current_a) + extra, (self.n_cells,)
-        )
-        di = float(current_a) - self._i_last
-        self._i_last = float(current_a)
+        i = i_now + extra_current_a  # float or (N,)
+        i_prop = i if mean_current_a is None else float(mean_current_a) + extra_current_a
+        di = i_now - self._i_last
+        self._i_last = i_now
         a = self._transition(dt_s)
-        x, px, th, pth, dxd = self._x, self._px, self._theta, self._p_theta, self._dxdth
-        r0, r1, q_ah = th[:, R0], th[:, R1], th[:, CAPACITY]
+        x, px, th, pth, dxd, h = self._x, self._px, self._theta, self._p_theta, self._dxdth, self._h
+        r0, r1, q_ah = th[R0], th[R1], th[CAPACITY]
 
         # --- parameter time update (random walk)
         if cfg.estimate_params:
-            pth[:, (0, 1, 2), (0, 1, 2)] += self._q_theta_per_s * dt_s
+            pth += self._q_theta * dt_s
 
-        # --- state time update, x = A x + B(theta) i
+        # --- state time update: x = A x + B(theta) i, P = A P A' + Q
         if cfg.coulomb_efficiency == 1.0:
-            eta: float | np.ndarray = 1.0
+            b_soc = (-dt_s / 3600.0) / q_ah
         else:
-            eta = np.where(i_prop < 0.0, cfg.coulomb_efficiency, 1.0)
-        b_soc = -eta * dt_s / (3600.0 * q_ah)
-        x[:, 0] += b_soc * i_prop
-        x[:, 1] = a[1] * x[:, 1] + r1 * (1.0 - a[1]) * i_prop
+            eta = np.where(np.asarray(i_prop) < 0.0, cfg.coulomb_efficiency, 1.0)
+            b_soc = (-dt_s / 3600.0) * eta / q_ah
+        x[0] += b_soc * i_prop
+        x[1] = a[1] * x[1] + (1.0 - a[1]) * r1 * i_prop
         if self.nx == 3:
-            x[:, 2] = a[2] * x[:, 2] + cfg.r2_ohm * (1.0 - a[2]) * i_prop
+            x[2] = a[2] * x[2] + (1.0 - a[2]) * cfg.r2_ohm * i_prop
         px *= self._aa
-        q_soc = (cfg.current_noise_a * dt_s / (3600.0 * q_ah)) ** 2
+        px += self._q_rc * dt_s
+        q_soc = (cfg.current_noise_a * dt_s / 3600.0) ** 2 / (q_ah * q_ah)
         q_soc = q_soc + cfg.soc_random_walk_per_sqrt_s**2 * dt_s
         if cfg.adaptive_soc:
-            q_soc = q_soc + np.where(self._nis_avg > cfg.nis_gate, cfg.soc_boost_per_s * dt_s, 0.0)
-            q_soc = np.where(px[:, 0, 0] > cfg.soc_std_max**2, 0.0, q_soc)
-        px[:, 0, 0] += q_soc
-        px[:, self._diag[1:], self._diag[1:]] += self._q_rc * dt_s
+            boost = (self._nis_avg > cfg.nis_gate) & (px[0, 0] < cfg.soc_std_max**2)
+            q_soc = q_soc + boost * (cfg.soc_boost_per_s * dt_s)
+        px[0, 0] += q_soc
 
-        # --- sensitivities of the prior state to theta: D- = df/dtheta + A D+
+        # --- sensitivities of the prior state: D- = df/dtheta + A D+
         if cfg.estimate_params:
-            dxd *= a[None, :, None]
-            dxd[:, 0, CAPACITY] -= b_soc * i_prop / q_ah
-            dxd[:, 1, R1] += (1.0 - a[1]) * i_prop
+            dxd *= self._a_col
+            dxd[0, CAPACITY] -= b_soc * i_prop / q_ah
+            dxd[1, R1] += (1.0 - a[1]) * i_prop
 
-        # --- output and innovation
-        ocv, slope = self.ocv.ocv_and_slope(x[:, 0])
-        y = ocv - x[:, 1] - r0 * i
-        if self.nx == 3:
-            y = y - x[:, 2]
+        # --- output and innovation at the prior
+        ocv, slope = self.ocv.ocv_and_slope(x[0])
+        ri = r0 * i
+        y = ocv - x[1:].sum(axis=0) - ri
         e = v_meas - y
-        h = np.empty((self.n_cells, self.nx))
-        h[:, 0] = slope
-        h[:, 1:] = -1.0
+        h[0] = slope
         r_meas = cfg.meas_noise_v**2
         self._i_env = max(abs(i_now), self._i_env * np.exp(-dt_s / cfg.model_error_decay_s))
-        r_state = r_meas + (cfg.model_error_ohm * self._i_env) ** 2
-        r_state = r_state + (cfg.transient_error_ohm * di) ** 2
+        r_state = (
+            r_meas
+            + (cfg.model_error_ohm * self._i_env) ** 2
+            + (cfg.transient_error_ohm * di) ** 2
+        )
         if cfg.estimate_params:
-            # total derivative of the output wrt theta, at the prior
-            h_th = np.matmul(h[:, None, :], dxd)[:, 0, :]
-            h_th[:, R0] -= i
-            pht = np.matmul(pth, h_th[:, :, None])[:, :, 0]
-            var_th = np.einsum("ij,ij->i", h_th, pht)
+            # total derivative of the output wrt theta: dg/dtheta + H_x D-
+            h_th = (h[:, None, :] * dxd).sum(axis=0)
+            h_th[R0] -= i
+            pht = (pth * h_th[None, :, :]).sum(axis=1)
+            var_th = (h_th * pht).sum(axis=0)
             if cfg.param_uncertainty_in_state:
                 r_state = r_state + var_th
 
         # --- state measurement update (scalar measurement: rank-one)
-        ph = np.matmul(px, h[:, :, None])[:, :, 0]
-        s = np.einsum("ij,ij->i", h, ph) + r_state
-        k = ph / s[:, None]
-        x += k * e[:, None]
-        px -= k[:, :, None] * ph[:, None, :]
-        px += np.swapaxes(px, 1, 2)
+        ph = (px * h[None, :, :]).sum(axis=1)
+        s = (h * ph).sum(axis=0) + r_state
+        k = ph / s
+        if cfg.state_update_iterations <= 1:
+            x += k * e
+        else:
+            # iterated EKF: relinearise the OCV at the updated SOC (Gauss-Newton on the
+            # measurement), so a jump across a knee does not leave a covariance sized
+            # for the slope at the old, wrong SOC
+            x_prior = x.copy()
+            x_it = x_prior + k * e
+            for _ in range(cfg.state_update_iterations - 1):
+                ocv_it, slope_it = self.ocv.ocv_and_slope(x_it[0])
+                h[0] = slope_it
+                e_it = v_meas - (ocv_it - x_it[1:].sum(axis=0) - ri)
+                e_it -= (h * (x_prior - x_it)).sum(axis=0)
+                ph = (px * h[None, :, :]).sum(axis=1)
+                s = (h * ph).sum(axis=0) + r_state
+                k = ph / s
+                x_it = x_prior + k * e_it
+            x[:] = x_it
+        px -= k[:, None, :] * ph[None, :, :]
+        px += px.transpose(1, 0, 2)
         px *= 0.5
 
         # --- parameter measurement update with the total derivative
         if cfg.estimate_params:
-            s_th = var_th + r_meas
-            k_th = pht / s_th[:, None]
-            if abs(i_now) < cfg.param_update_min_current_a:
-                k_th[:] = 0.0
-            th += k_th * e[:, None]
-            pth -= k_th[:, :, None] * pht[:, None, :]
-            pth += np.swapaxes(pth, 1, 2)
-            pth *= 0.5
-            np.clip(th, self._theta_lo, self._theta_hi, out=th)
-            dxd -= k[:, :, None] * h_th[:, None, :]
+            if abs(i_now) >= cfg.param_update_min_current_a:
+                k_th = pht / (var_th + r_meas)
+                th += k_th * e
+                pth -= k_th[:, None, :] * pht[None, :, :]
+                pth += pth.transpose(1, 0, 2)
+                pth *= 0.5
+                np.clip(th, self._theta_lo, self._theta_hi, out=th)
+            # D+ = D- - K_x H_theta
+            dxd -= k[:, None, :] * h_th[None, :, :]
 
         if cfg.adaptive_soc:
             alpha = min(1.0, dt_s / cfg.nis_time_constant_s)
             self._nis_avg += alpha * (e * e / s - self._nis_avg)
-        np.clip(x[:, 0], -0.1, 1.1, out=x[:, 0])
+        np.clip(x[0], -0.1, 1.1, out=x[0])
         self.innovation_v = e
         self.predicted_v = y
         self.steps += 1
-        return x[:, 0]
+        return x[0]
 
     # ----------------------------------------------------------------- outputs
     @property
     def soc(self) -> np.ndarray:
         """Estimated SOC of every cell (fraction)."""
-        return self._x[:, 0].copy()
+        return self._x[0].copy()
 
     @property
     def soc_std(self) -> np.ndarray:
-        return np.sqrt(np.maximum(self._px[:, 0, 0], 0.0))
+        """1-sigma SOC uncertainty of every cell."""
+        return np.sqrt(np.maximum(self._px[0, 0], 0.0))
 
     @property
     def state(self) -> np.ndarray:
         """(N, nx) array: SOC, V1 (, V2)."""
-        return self._x.copy()
+        return self._x.T.copy()
 
     @property
     def state_covariance(self) -> np.ndarray:
-        """(N, nx, nx) posterior covariance of the state filter."""
-        return self._px.copy()
+        """(N, nx, nx) posterior covariance of every cell's state filter."""
+        return np.moveaxis(self._px, 2, 0).copy()
 
     @property
     def params(self) -> np.ndarray:
         """(N, 3) array: R0 (ohm), R1 (ohm), capacity (Ah)."""
-        return self._theta.copy()
+        return self._theta.T.copy()
 
     @property
     def param_covariance(self) -> np.ndarray:
-        return self._p_theta.copy()
+        """(N, 3, 3) covariance of every cell's parameter filter."""
+        return np.moveaxis(self._p_theta, 2, 0).copy()
 
     @property
     def r0_ohm(self) -> np.ndarray:
-        return self._theta[:, R0].copy()
+        return self._theta[R0].copy()
 
     @property
     def capacity_ah(self) -> np.ndarray:
-        return self._theta[:, CAPACITY].copy()
+        return self._theta[CAPACITY].copy()
 
     @property
     def nis_average(self) -> np.ndarray:

@@ -55,6 +55,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         scenario = scenario.model_copy(update={"duration_s": args.duration})
     out = Path(args.out) if args.out else Path("runs") / (
         datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + f"-{scenario.name}")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
     if out.exists() and any(out.iterdir()):
         raise InputError(f"--out {out}: directory exists and is not empty")
     try:
@@ -95,15 +97,15 @@ class SimRun:
 
         return pace
 
-    def _world_setup(self, pod: Any) -> None:
+    def world_config(self) -> dict[str, Any]:
+        """The scenario as plain data for the simulated world."""
         sc = self.scenario
-        pod.world.track.length_m = sc.track.length_m
-        pod.world.track.strip_spacing_m = sc.track.strip_spacing_m
-        pod.world.pod.wheel_radius_m = sc.pod.wheel_radius_m
+        return {"track": sc.track.model_dump(), "pod": sc.pod.model_dump(),
+                "profile": sc.profile.model_dump()}
 
     def run(self) -> RunResult:
         sc = self.scenario
-        asm = build_sim(sc.seed, world_setup=self._world_setup,
+        asm = build_sim(sc.seed, world_config=self.world_config(),
                         pacer=self._pacer() if self.realtime else None)
         self.asm = asm
         for node in asm.nodes:

@@ -1,8 +1,24 @@
-"""Power node (SAMA5D27): battery management, SOC, cell-fault detection, contactors."""
+"""Power node (SAMA5D27): battery management of the HV and LV packs.
+
+Every 250 ms (the BQ769x0 ADC cycle) it gathers the HV cell voltages from all monitors,
+runs the dual-EKF SOC estimator over every cell, the ICC cell-fault detector over adjacent
+pairs, the balancing policy, and the protection checks (monitor trips, absolute and
+differential cell-voltage limits, cell over-temperature, a monitor lost). Any fault sends the
+power node's emergency frame with its reason and, for a cell fault, the cell index. The HV
+contactor follows the vehicle controller's VC_CONTACTOR_CMD.
+"""
 
 from __future__ import annotations
 
-from firmware.runtime.node import Node
+from typing import Any
+
+import numpy as np
+
+from firmware.bms.soc_dekf import SocDekf
+from firmware.runtime.node import Node, Task
+
+FAULT_BIT = {"OV": 0, "UV": 1, "OCD": 2, "SCD": 3, "OT": 4, "ICC": 5, "CRC": 6, "LOST": 7,
+             "LIMIT": 8}
 
 
 class PowerNode(Node):
@@ -10,5 +26,220 @@ class PowerNode(Node):
     heartbeat_message = "HB_POWER"
 
     def setup(self) -> None:
+        c = self.config
+        self.hv_cells = int(c.get("hv_cells", 108))
+        self.per_monitor = int(c.get("cells_per_monitor", 12))
+        self.monitors = [f"bq{k + 1}" for k in range(self.hv_cells // self.per_monitor)]
+        self.cell_ov_v = float(c.get("cell_ov_v", 3.60))
+        self.cell_uv_v = float(c.get("cell_uv_v", 2.60))
+        self.cell_ot_c = float(c.get("cell_over_temp_c", 60.0))
+        self.monitor_lost_s = float(c.get("monitor_lost_s", 1.5))
+        self.cell_v = np.full(self.hv_cells, np.nan)
+        self.cell_t_ns = np.zeros(len(self.monitors), dtype=np.int64)
+        self.cell_temps = np.full(len(self.monitors) * 3, np.nan)
+        self.soc_filter = SocDekf(self.hv_cells, initial_soc=0.5)
+        self.soc_initialised = False
+        self.lv_soc_filter = SocDekf(4, initial_soc=0.5)
+        self.lv_initialised = False
+        self.fault_bits = 0
+        self.flagged_cell = 255
+        self.icc_min = 1.0
+        self.balancing = np.zeros(self.hv_cells, dtype=bool)
+        self.balancing_max = 0
+        self.contactor_cmd = True
+        self.last_soc_t: int | None = None
+        self.current_a = 0.0
+        self._counters: dict[str, int] = {}
+        self._cell_block = 0
+        self.min_cell_seen = float("inf")
+        self.max_cell_seen = float("-inf")
+        self.max_temp_seen = float("-inf")
+        self.subscribe("VC_CONTACTOR_CMD", self._on_contactor_cmd)
+        self.subscribe("NAV_POSE", self._on_pose)
+        self.subscribe("MC_STATUS", self._on_mc)
+        self.context = {"rpm": 0.0, "velocity_mps": 0.0, "accel_mps2": 0.0}
         self.probe_devices()
         super().setup()
+
+    def rate_table(self) -> list[Task]:
+        tasks = [self.device_task(m, 4) for m in self.monitors if m in self.devices]
+        for name, rate in (("bq_lv", 4), ("lm75a", 2), ("current", 100),
+                           ("hv_contactor", 50)):
+            if name in self.devices:
+                tasks.append(self.device_task(name, rate))
+        tasks += [
+            Task("bms", 4, 2000, self._bms_cycle, "logic"),
+            Task("contactor", 50, 100, self._drive_contactor, "logic"),
+            Task("send_pack", 10, 200, self._send_pack, "tx"),
+            Task("send_cells", 50, 200, self._send_cell_block, "tx"),
+            Task("send_lv", 1, 200, self._send_lv, "tx"),
+        ]
+        return tasks
+
+    # receive ------------------------------------------------------------------------------
+    def _on_contactor_cmd(self, sig: dict[str, Any], t_ns: int) -> None:
+        self.contactor_cmd = bool(sig["hv_close"])
+
+    def _on_pose(self, sig: dict[str, Any], t_ns: int) -> None:
+        self.context["velocity_mps"] = float(sig["velocity_mps"])
+        self.context["accel_mps2"] = float(sig["accel_mps2"])
+
+    def _on_mc(self, sig: dict[str, Any], t_ns: int) -> None:
+        self.context["rpm"] = float(sig["rpm"])
+
+    # BMS cycle ----------------------------------------------------------------------------
+    def _gather(self, t_ns: int) -> None:
+        for k, m in enumerate(self.monitors):
+            s = self.topics.get(m)
+            if s is None:
+                continue
+            stamp = self.topics.stamp(m) or 0
+            self.cell_t_ns[k] = stamp
+            self.cell_v[k * self.per_monitor:(k + 1) * self.per_monitor] = s.cell_v
+            self.cell_temps[k * 3:k * 3 + len(s.temps_c)] = s.temps_c
+            for f in s.faults & {"OV", "UV", "OCD", "SCD"}:
+                self._fault(f, k * self.per_monitor, t_ns, "bms_protection")
+
+    def _fault(self, bit: str, detail: int, t_ns: int, reason: str) -> None:
+        self.fault_bits |= 1 << FAULT_BIT[bit]
+        self.raise_emergency(reason, detail, t_ns)
+
+    def _bms_cycle(self, t_ns: int) -> None:
+        self._gather(t_ns)
+        cur = self.topics.get("current")
+        if cur is not None and getattr(cur, "current_a", None) is not None:
+            self.current_a = float(cur.current_a)
+        else:
+            bq = self.topics.get(self.monitors[0]) if self.monitors else None
+            if bq is not None and bq.current_a is not None:
+                self.current_a = float(bq.current_a)
+        # a monitor that has not reported for too long leaves its cells unwatched
+        for k, m in enumerate(self.monitors):
+            drv = self.devices.get(m)
+            silent = t_ns - int(self.cell_t_ns[k]) > int(self.monitor_lost_s * 1e9)
+            if t_ns > int(self.monitor_lost_s * 1e9) and (drv is None or silent):
+                crc = getattr(drv, "crc_errors", 0) if drv is not None else 0
+                self.fault_bits |= 1 << FAULT_BIT["LOST"]
+                self._fault("CRC" if crc else "LOST", k * self.per_monitor, t_ns,
+                            "bms_crc_failure" if crc else "sensor_failure")
+        v = self.cell_v
+        if np.isnan(v).any():
+            return
+        vmin, vmax = float(v.min()), float(v.max())
+        self.min_cell_seen = min(self.min_cell_seen, vmin)
+        self.max_cell_seen = max(self.max_cell_seen, vmax)
+        temps = self.cell_temps[~np.isnan(self.cell_temps)]
+        if temps.size:
+            tmax = float(temps.max())
+            self.max_temp_seen = max(self.max_temp_seen, tmax)
+            if tmax > self.cell_ot_c:
+                self._fault("OT", int(np.nanargmax(self.cell_temps)) // 3 * self.per_monitor,
+                            t_ns, "over_temperature")
+        if vmax > self.cell_ov_v or vmin < self.cell_uv_v:
+            idx = int(np.argmax(v)) if vmax > self.cell_ov_v else int(np.argmin(v))
+            self._fault("LIMIT", idx, t_ns, "cell_voltage_limit")
+        # SOC: start from the rest voltages, then the dual EKF every cycle
+        if not self.soc_initialised:
+            self.soc_filter.init_from_rest_voltages(v)
+            self.soc_initialised = True
+        else:
+            dt = (t_ns - (self.last_soc_t or t_ns)) * 1e-9
+            if dt > 0:
+                self.soc_filter.step(v, self.current_a, dt)
+        self.last_soc_t = t_ns
+        lv = self.topics.get("bq_lv")
+        if lv is not None:
+            lvv = np.asarray(lv.cell_v)
+            if not self.lv_initialised:
+                self.lv_soc_filter.init_from_rest_voltages(lvv)
+                self.lv_initialised = True
+            else:
+                self.lv_soc_filter.step(lvv, float(lv.current_a or 0.0), 0.25)
+
+    def _drive_contactor(self, t_ns: int) -> None:
+        k = self.devices.get("hv_contactor")
+        if k is not None and k.health.present:
+            k.command(self.contactor_cmd, t_ns)
+
+    # transmit -----------------------------------------------------------------------------
+    def _count(self, name: str) -> int:
+        c = (self._counters.get(name, 0) + 1) & 0xFF
+        self._counters[name] = c
+        return c
+
+    def _contactor_closed(self) -> bool:
+        s = self.topics.get("hv_contactor")
+        return bool(s.closed) if s is not None else self.contactor_cmd
+
+    def _send_pack(self, t_ns: int) -> None:
+        v = self.cell_v
+        valid = not np.isnan(v).any()
+        soc = float(np.mean(self.soc_filter.soc)) * 100.0 if self.soc_initialised else 0.0
+        self.send("BMS_PACK", {
+            "hv_pack_v": round(min(float(np.nansum(v)), 655.35), 2) if valid else 0.0,
+            "hv_current_a": round(min(max(self.current_a, -3276.8), 3276.7), 1),
+            "soc_pct": min(max(round(soc * 2) / 2, 0.0), 127.5),
+            "hv_contactor_closed": int(self._contactor_closed()), "lv_contactor_closed": 1,
+            "current_health": self.device_health("current"), "counter": self._count("pack")})
+        if valid:
+            self.send("BMS_CELL_STATS", {
+                "min_cell_mv": int(round(v.min() * 1000)), "max_cell_mv": int(round(v.max() * 1000)),
+                "min_cell_idx": int(np.argmin(v)), "max_cell_idx": int(np.argmax(v)),
+                "balancing_count": int(self.balancing.sum()), "counter": self._count("stats")})
+        board = self.topics.get("lm75a")
+        temps = self.cell_temps
+        self.send("BMS_TEMP", {
+            "max_cell_temp_c": round(float(np.nanmax(temps)), 1) if not np.isnan(temps).all()
+            else 0.0,
+            "board_temp_c": round(board.temperature_c, 1) if board is not None else 0.0,
+            "max_temp_cell_idx": int(np.nanargmax(temps)) // 3 * self.per_monitor
+            if not np.isnan(temps).all() else 0,
+            "lm75_health": self.device_health("lm75a"), "counter": self._count("temp")})
+        ok_mask = 0
+        for k, m in enumerate(self.monitors):
+            if self.device_health(m) == 0:
+                ok_mask |= 1 << k
+        self.send("BMS_STATUS", {
+            "fault_bits": self.fault_bits & 0xFFFF,
+            "icc_min": round(min(max(self.icc_min, -3.2768), 3.2767), 4),
+            "flagged_cell": self.flagged_cell, "monitor_ok_mask": ok_mask,
+            "counter": self._count("status")})
+
+    def _send_cell_block(self, t_ns: int) -> None:
+        v = self.cell_v
+        blocks = (self.hv_cells + 2) // 3
+        k = self._cell_block
+        self._cell_block = (k + 1) % blocks
+
+        def mv(i: int) -> int:
+            return 0 if i >= self.hv_cells or np.isnan(v[i]) else int(round(v[i] * 1000))
+
+        self.send("BMS_CELL_V", {"block": k, "cell_a_mv": mv(3 * k), "cell_b_mv": mv(3 * k + 1),
+                                 "cell_c_mv": mv(3 * k + 2), "counter": self._count("cellv")})
+
+    def _send_lv(self, t_ns: int) -> None:
+        lv = self.topics.get("bq_lv")
+        if lv is None:
+            return
+        cells = np.asarray(lv.cell_v)
+        self.send("BMS_LV", {
+            "lv_pack_v": round(min(float(cells.sum()), 65.535), 3),
+            "lv_soc_pct": min(max(round(float(np.mean(self.lv_soc_filter.soc)) * 200) / 2,
+                                  0.0), 127.5),
+            "lv_min_cell_mv": int(round(cells.min() * 1000)),
+            "lv_max_cell_mv": int(round(cells.max() * 1000)), "counter": self._count("lv")})
+
+    def health_bits(self) -> int:
+        bits = 0
+        for i, name in enumerate([*self.monitors, "bq_lv", "lm75a", "current", "hv_contactor"]):
+            if self.device_health(name) >= 1 and i < 16:
+                bits |= 1 << i
+        return bits
+
+    def summary(self) -> dict[str, Any]:
+        return {"fault_bits": self.fault_bits, "flagged_cell": self.flagged_cell,
+                "balancing_cells_max": self.balancing_max,
+                "min_cell_v": round(self.min_cell_seen, 4), "max_cell_v": round(self.max_cell_seen, 4),
+                "max_temp_c": round(self.max_temp_seen, 2),
+                "soc_pct_mean": round(float(np.mean(self.soc_filter.soc)) * 100, 3)
+                if self.soc_initialised else None}

@@ -30,6 +30,8 @@ def load_database(path: Path | None = None) -> Database:
 class RxCounters:
     frames: int = 0
     accepted: int = 0
+    #: valid frames this node does not subscribe to (acceptance filter, not an error)
+    filtered: int = 0
     dropped: Counter[str] = field(default_factory=Counter)
 
     @property
@@ -71,7 +73,9 @@ class MessageDictionary:
         if m is None or msg.is_extended_id != m.is_extended_frame:
             return self._drop(c, "unknown_id")
         if wanted is not None and msg.arbitration_id not in wanted:
-            return self._drop(c, "not_subscribed")
+            if c is not None:
+                c.filtered += 1
+            return None
         if len(msg.data) != m.length or msg.dlc != m.length:
             return self._drop(c, "wrong_dlc")
         try:

@@ -68,6 +68,7 @@ class Node:
         self.state = 0
         self._outbox: list[can.Message] = []
         self._handlers: dict[str, Callable[[dict[str, Any], int], None]] = {}
+        self._wanted: frozenset[int] = frozenset()
         self._hb_counter = 0
         self.hung = False
         self.crashed: str | None = None
@@ -165,6 +166,7 @@ class Node:
         if message not in self.dict.by_name:
             raise KeyError(f"{self.name}: no message {message} in the dictionary")
         self._handlers[message] = fn
+        self._wanted = frozenset(self.dict.by_name[m].frame_id for m in self._handlers)
 
     # CAN ----------------------------------------------------------------------------------
     def send(self, message: str, signals: dict[str, Any]) -> None:
@@ -183,7 +185,9 @@ class Node:
                 return
             if msg is None:
                 return
-            decoded = self.dict.decode(msg, self.rx)
+            # the acceptance filter a CAN controller (or a kernel filter) applies: frames nobody
+            # here subscribed to are counted and never decoded
+            decoded = self.dict.decode(msg, self.rx, self._wanted)
             if decoded is None:
                 continue
             name, values = decoded

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import can
+import cantools
 import pytest
 
 from firmware.runtime.dictionary import MessageDictionary, RxCounters
@@ -39,7 +40,7 @@ def test_every_message_round_trips(name: str) -> None:
 
 
 def test_encode_is_strict_on_range() -> None:
-    with pytest.raises(Exception):
+    with pytest.raises(cantools.database.EncodeError):
         D.encode("NAV_POSE", {"position_m": -5.0, "velocity_mps": 0, "accel_mps2": 0,
                               "valid": 1, "diverged": 0, "counter": 0})
 

@@ -52,4 +52,4 @@ def test_random_frames_never_crash_a_node(node_name: str, batch: list[can.Messag
     for task in node.tasks:
         task.fn(t)  # node logic must survive whatever state the frames left behind
     assert node.rx.frames - before == len(batch)
-    assert node.rx.accepted + node.rx.dropped_total == node.rx.frames
+    assert node.rx.accepted + node.rx.filtered + node.rx.dropped_total == node.rx.frames

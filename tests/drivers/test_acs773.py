@@ -7,12 +7,12 @@ import pytest
 from drivers.acs773 import (
     VARIANTS,
     Acs773,
-    DriverError,
     ImplausibleReadingError,
     output_v,
     sensitivity_v_per_a,
     zero_output_v,
 )
+from drivers.base import DriverError
 from sim_backend.clock import SimClock
 from sim_backend.models.acs773 import Acs773Model
 from sim_backend.mounting import mount
