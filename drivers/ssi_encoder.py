@@ -161,7 +161,8 @@ class SsiEncoder(Driver):
             return (bits >> (total_bits - start - width)) & ((1 << width) - 1)
 
         if field(0, 1) != 1:
-            detail = "data line low" if bits == 0 else "start bit 0 (read inside the monoflop time?)"
+            detail = ("data line low" if bits == 0
+                      else "start bit 0 (read inside the monoflop time?)")
             raise FrameError(f"{self.name}: {detail}")
         n = self.layout.n_bits
         word = field(1, n)

@@ -8,13 +8,14 @@ Method: period averaging over the pulses of this poll, with the kernel's edge ti
 N >= 2 new pulses at t_1..t_N give omega = (N - 1) * (2 pi / PPR) / (t_N - t_1); a single new
 pulse gives the period since the previous pulse t_0 (the period method). Many pulses per poll
 is counting with an exact gate (no +-1 pulse quantisation). The interval t_0 -> t_1 is left out
-when later ones exist because it may straddle a change of speed that they already show. When a poll brings no pulse the
-speed cannot be higher than one pitch over the time since the last pulse: once that time exceeds
-``decay_factor`` (2.5) times the last period, a sample with that upper bound is published (so a
-decelerating wheel reads down towards zero instead of holding its last value; 2.5 rather than 1
-so that one missed pulse does not produce a false bound), and after
-``standstill_timeout_ns`` without a pulse omega is 0 (published once on entering standstill,
-also at start-up when no pulse came within the timeout).
+when later ones exist because it may straddle a change of speed that they already show.
+
+When a poll brings no pulse the speed cannot be higher than one pitch over the time since the
+last pulse: once that time exceeds ``decay_factor`` (2.5) times the last period, a sample with
+that upper bound is published (so a decelerating wheel reads down towards zero instead of
+holding its last value; 2.5 rather than 1 so that one missed pulse does not produce a false
+bound), and after ``standstill_timeout_ns`` without a pulse omega is 0 (published once on
+entering standstill, also at start-up when no pulse came within the timeout).
 A poll with nothing new returns None: a consumer keeps the latest sample.
 
 Plausibility, both configurable:

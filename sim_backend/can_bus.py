@@ -181,3 +181,8 @@ class SimCanBus(can.BusABC):
 
     def shutdown(self) -> None:
         super().shutdown()
+
+    def __del__(self) -> None:
+        # a simulated controller holds no OS resource: nothing to warn about when it is
+        # dropped without shutdown() (python-can's BusABC warns for real interfaces)
+        self._is_shutdown = True

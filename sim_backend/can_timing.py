@@ -1,46 +1,66 @@
 """Exact classic-CAN frame length on the wire, stuff bits included.
 
-The frame is built bit by bit (SOF, arbitration, control, data, CRC-15), stuffed after
-every five equal bits from SOF to the end of the CRC, then the fixed tail (CRC delimiter,
-ACK slot and delimiter, 7-bit EOF, 3-bit intermission) is added [sensor_facts §11.3].
+The frame is built as its bit string (SOF, arbitration, control, data, CRC-15), stuffed
+after every five equal bits from SOF to the end of the CRC, then the fixed tail (CRC
+delimiter, ACK slot and delimiter, 7-bit EOF, 3-bit intermission) is added
+[sensor_facts §11.3]. The CRC runs bit by bit over the header and by a 256-entry table over
+the data bytes; stuffing is counted run by run.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
+from itertools import groupby
 
 CRC15_POLY = 0x4599
 TAIL_BITS = 1 + 2 + 7 + 3  # CRC delimiter, ACK slot + delimiter, EOF, intermission
 
 
-def _bits(value: int, n: int) -> list[int]:
-    return [(value >> (n - 1 - i)) & 1 for i in range(n)]
+def _crc15_bit(crc: int, bit: int) -> int:
+    nxt = bit ^ ((crc >> 14) & 1)
+    crc = (crc << 1) & 0x7FFF
+    return crc ^ CRC15_POLY if nxt else crc
 
 
-def crc15(bits: list[int]) -> int:
+def _make_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        crc = 0
+        for i in range(8):
+            crc = _crc15_bit(crc, (byte >> (7 - i)) & 1)
+        table.append(crc)
+    return table
+
+
+_TABLE = _make_table()
+
+
+def crc15(bits: list[int] | str) -> int:
+    """CRC-15/CAN over a bit sequence (ints or a '0'/'1' string)."""
     crc = 0
     for b in bits:
-        nxt = b ^ ((crc >> 14) & 1)
-        crc = (crc << 1) & 0x7FFF
-        if nxt:
-            crc ^= CRC15_POLY
+        crc = _crc15_bit(crc, int(b))
     return crc
 
 
-def stuffed_count(bits: list[int]) -> int:
-    """Number of stuff bits the transmitter inserts into ``bits``."""
+def _crc15_bytes(crc: int, data: bytes) -> int:
+    for byte in data:
+        crc = ((crc << 8) & 0x7FFF) ^ _TABLE[((crc >> 7) ^ byte) & 0xFF]
+    return crc
+
+
+def stuffed_count(bits: list[int] | str) -> int:
+    """Number of stuff bits the transmitter inserts into ``bits``.
+
+    Within a run of equal bits a stuff bit follows every fifth; a stuff bit that ends a run
+    has the value of the next run and counts as its first bit.
+    """
     stuff = 0
-    run_bit = -1
-    run = 0
-    for b in bits:
-        if b == run_bit:
-            run += 1
-        else:
-            run_bit, run = b, 1
-        if run == 5:
-            stuff += 1
-            # the stuff bit is the complement and starts a new run of length 1
-            run_bit, run = 1 - b, 1
+    carry = 0
+    for _, grp in groupby(bits):
+        e = sum(1 for _ in grp) + carry
+        stuff += e // 5
+        carry = 1 if e % 5 == 0 else 0
     return stuff
 
 
@@ -48,19 +68,16 @@ def stuffed_count(bits: list[int]) -> int:
 def frame_bits(arbitration_id: int, is_extended: bool, data: bytes, is_remote: bool = False) -> int:
     """Bits on the wire for one classic data/remote frame, intermission included."""
     dlc = len(data)
-    rtr = 1 if is_remote else 0
+    rtr = "1" if is_remote else "0"
     if is_extended:
         base = (arbitration_id >> 18) & 0x7FF
         ext = arbitration_id & 0x3FFFF
-        head = [0] + _bits(base, 11) + [1, 1] + _bits(ext, 18) + [rtr, 0, 0]
+        head = f"0{base:011b}11{ext:018b}{rtr}00{dlc:04b}"
     else:
-        head = [0] + _bits(arbitration_id & 0x7FF, 11) + [rtr, 0, 0]
-    head += _bits(dlc, 4)
-    if not is_remote:
-        for byte in data:
-            head += _bits(byte, 8)
-    crc = crc15(head)
-    stuffed_part = head + _bits(crc, 15)
+        head = f"0{arbitration_id & 0x7FF:011b}{rtr}00{dlc:04b}"
+    body = b"" if is_remote else bytes(data)
+    crc = _crc15_bytes(crc15(head), body)
+    stuffed_part = head + "".join(f"{b:08b}" for b in body) + f"{crc:015b}"
     return len(stuffed_part) + stuffed_count(stuffed_part) + TAIL_BITS
 
 

@@ -147,7 +147,6 @@ class SocDekf:
         q_x = np.zeros(nx)
         q_x[1:] = cfg.v_rc_random_walk_v_per_sqrt_s**2
         self._q_rc = np.diag(q_x)[:, :, None]
-        self._h = np.full((nx, n), -1.0)
         self._dt_cache = -1.0
         self._i_last = 0.0
         self._i_env = 0.0
@@ -212,7 +211,7 @@ class SocDekf:
         di = i_now - self._i_last
         self._i_last = i_now
         a = self._transition(dt_s)
-        x, px, th, pth, dxd, h = self._x, self._px, self._theta, self._p_theta, self._dxdth, self._h
+        x, px, th, pth, dxd = self._x, self._px, self._theta, self._p_theta, self._dxdth
         r0, r1, q_ah = th[R0], th[R1], th[CAPACITY]
 
         # --- parameter time update (random walk)
@@ -244,12 +243,13 @@ class SocDekf:
             dxd[0, CAPACITY] -= b_soc * i_prop / q_ah
             dxd[1, R1] += (1.0 - a[1]) * i_prop
 
-        # --- output and innovation at the prior
+        # --- output and innovation at the prior. H_x = [slope, -1, -1]: products with
+        # H_x are written out (slope * a[0] - a[1] - a[2]) instead of general matmuls
         ocv, slope = self.ocv.ocv_and_slope(x[0])
         ri = r0 * i
-        y = ocv - x[1:].sum(axis=0) - ri
+        v_rc = x[1] + x[2] if self.nx == 3 else x[1]
+        y = ocv - v_rc - ri
         e = v_meas - y
-        h[0] = slope
         r_meas = cfg.meas_noise_v**2
         self._i_env = max(abs(i_now), self._i_env * np.exp(-dt_s / cfg.model_error_decay_s))
         r_state = (
@@ -259,47 +259,44 @@ class SocDekf:
         )
         if cfg.estimate_params:
             # total derivative of the output wrt theta: dg/dtheta + H_x D-
-            h_th = (h[:, None, :] * dxd).sum(axis=0)
+            h_th = slope * dxd[0] - (dxd[1] + dxd[2] if self.nx == 3 else dxd[1])
             h_th[R0] -= i
-            pht = (pth * h_th[None, :, :]).sum(axis=1)
-            var_th = (h_th * pht).sum(axis=0)
+            pht = pth[:, 0] * h_th[0] + pth[:, 1] * h_th[1] + pth[:, 2] * h_th[2]
+            var_th = h_th[0] * pht[0] + h_th[1] * pht[1] + h_th[2] * pht[2]
             if cfg.param_uncertainty_in_state:
                 r_state = r_state + var_th
 
         # --- state measurement update (scalar measurement: rank-one)
-        ph = (px * h[None, :, :]).sum(axis=1)
-        s = (h * ph).sum(axis=0) + r_state
-        k = ph / s
+        p_rc = px[:, 1] + px[:, 2] if self.nx == 3 else px[:, 1]  # P H_x minus its SOC part
+        ph = px[:, 0] * slope - p_rc
+        s = slope * ph[0] - (ph[1] + ph[2] if self.nx == 3 else ph[1]) + r_state
         if cfg.state_update_iterations <= 1:
-            x += k * e
+            x += ph * (e / s)
         else:
             # iterated EKF: relinearise the OCV at the updated SOC (Gauss-Newton on the
             # measurement), so a jump across a knee does not leave a covariance sized
             # for the slope at the old, wrong SOC
             x_prior = x.copy()
-            x_it = x_prior + k * e
+            x_it = x_prior + ph * (e / s)
             for _ in range(cfg.state_update_iterations - 1):
                 ocv_it, slope_it = self.ocv.ocv_and_slope(x_it[0])
-                h[0] = slope_it
-                e_it = v_meas - (ocv_it - x_it[1:].sum(axis=0) - ri)
-                e_it -= (h * (x_prior - x_it)).sum(axis=0)
-                ph = (px * h[None, :, :]).sum(axis=1)
-                s = (h * ph).sum(axis=0) + r_state
-                k = ph / s
-                x_it = x_prior + k * e_it
+                d = x_prior - x_it
+                d_rc = d[1] + d[2] if self.nx == 3 else d[1]
+                v_rc_it = x_it[1] + x_it[2] if self.nx == 3 else x_it[1]
+                e_it = v_meas - (ocv_it - v_rc_it - ri) - (slope_it * d[0] - d_rc)
+                ph = px[:, 0] * slope_it - p_rc
+                s = slope_it * ph[0] - (ph[1] + ph[2] if self.nx == 3 else ph[1]) + r_state
+                x_it = x_prior + ph * (e_it / s)
             x[:] = x_it
-        px -= k[:, None, :] * ph[None, :, :]
-        px += px.transpose(1, 0, 2)
-        px *= 0.5
+        k = ph / s
+        px -= (ph[:, None, :] * ph[None, :, :]) / s  # bitwise symmetric
 
         # --- parameter measurement update with the total derivative
         if cfg.estimate_params:
             if abs(i_now) >= cfg.param_update_min_current_a:
-                k_th = pht / (var_th + r_meas)
-                th += k_th * e
-                pth -= k_th[:, None, :] * pht[None, :, :]
-                pth += pth.transpose(1, 0, 2)
-                pth *= 0.5
+                s_th = var_th + r_meas
+                th += pht * (e / s_th)
+                pth -= (pht[:, None, :] * pht[None, :, :]) / s_th
                 np.clip(th, self._theta_lo, self._theta_hi, out=th)
             # D+ = D- - K_x H_theta
             dxd -= k[:, None, :] * h_th[None, :, :]

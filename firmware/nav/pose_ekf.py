@@ -454,8 +454,10 @@ class PoseEstimator:
             g3 = c * p03 + d * p35
             g4 = c * p04 + d * p45
             g5 = c * p05 + d * p55
-            s = c * g0 + d * g5 + self._r_enc
-            y = (counts + self._enc_half) * self._m_per_count - c * x0
+            # second-order terms of the bilinear h = (1 + s) x: E[ds dx] = P_xs and
+            # Var(ds dx) = P_xx P_ss + P_xs^2 (exact for a Gaussian prior)
+            s = c * g0 + d * g5 + self._r_enc + p00 * p55 + p05 * p05
+            y = (counts + self._enc_half) * self._m_per_count - c * x0 - p05
             out = y * y > gate * s
             reporting += 1
             if out or win4:

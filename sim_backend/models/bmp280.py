@@ -37,30 +37,59 @@ def _regs(calib: bytes) -> tuple[RegDef, ...]:
     )
 
 
-def invert_temperature(temp_c: float, c: Calibration) -> int:
-    """Smallest 20-bit adc_T whose compensated temperature reaches ``temp_c``."""
-    target = round(temp_c * 100)
-    lo, hi = 0, (1 << 20) - 1
+def _first_at_or_above(f, target: float, guess: int, lo: int = 0,
+                       hi: int = (1 << 20) - 1) -> int:
+    """Smallest x in [lo, hi] with f(x) >= target, for non-decreasing f. Gallops out from
+    ``guess`` (the previous conversion's raw value) so a slowly changing input costs a
+    handful of evaluations instead of a full 20-step bisection."""
+    guess = min(max(guess, lo), hi)
+    if f(guess) >= target:
+        step, b = 1, guess
+        while b > lo:
+            a = max(lo, b - step)
+            if f(a) < target:
+                lo = a
+                break
+            b, step = a, step * 2
+        else:
+            return lo
+        hi = b
+    else:
+        step, a = 1, guess
+        while a < hi:
+            b = min(hi, a + step)
+            if f(b) >= target:
+                hi = b
+                break
+            a, step = b, step * 2
+        else:
+            return hi
+        lo = a
     while lo < hi:
         mid = (lo + hi) // 2
-        if compensate_temperature(mid, c)[0] < target:
-            lo = mid + 1
-        else:
+        if f(mid) >= target:
             hi = mid
+        else:
+            lo = mid + 1
     return lo
 
 
-def invert_pressure(pressure_pa: float, t_fine: int, c: Calibration) -> int:
+def invert_temperature(temp_c: float, c: Calibration, guess: int = 1 << 19) -> int:
+    """Smallest 20-bit adc_T whose compensated temperature reaches ``temp_c``."""
+    target = round(temp_c * 100)
+    return _first_at_or_above(lambda x: compensate_temperature(x, c)[0], target, guess)
+
+
+def invert_pressure(pressure_pa: float, t_fine: int, c: Calibration,
+                    guess: int = 1 << 19) -> int:
     """adc_P whose compensated pressure is nearest ``pressure_pa`` (pressure falls as
     adc_P rises)."""
     target = pressure_pa * 256.0
-    lo, hi = 0, (1 << 20) - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if compensate_pressure_q24_8(mid, t_fine, c) > target:
-            lo = mid + 1
-        else:
-            hi = mid
+
+    def neg(x: int) -> float:
+        return -compensate_pressure_q24_8(x, t_fine, c)
+
+    lo = _first_at_or_above(neg, -target, guess)
     if lo > 0 and abs(compensate_pressure_q24_8(lo - 1, t_fine, c) - target) < abs(
             compensate_pressure_q24_8(lo, t_fine, c) - target):
         return lo - 1
@@ -93,6 +122,7 @@ class Bmp280Model(RegisterFileModel):
         self._next_normal_ns: int | None = None
         self._iir: tuple[float, float] | None = None
         self._frozen = False
+        self._last_adc = (1 << 19, 1 << 19)
 
     def reset_registers(self) -> None:
         super().reset_registers()
@@ -170,9 +200,11 @@ class Bmp280Model(RegisterFileModel):
             pres = pres_f
         else:
             self._iir = (temp, pres)
-        adc_T = invert_temperature(temp, self.calib) if nt else 0x80000
+        adc_T = invert_temperature(temp, self.calib, self._last_adc[0]) if nt else 0x80000
         t_fine = compensate_temperature(adc_T, self.calib)[1]
-        adc_P = invert_pressure(pres, t_fine, self.calib) if np_ else 0x80000
+        adc_P = invert_pressure(pres, t_fine, self.calib, self._last_adc[1]) if np_ else 0x80000
+        if nt and np_:
+            self._last_adc = (adc_T, adc_P)
         for base, v in ((0xF7, adc_P), (0xFA, adc_T)):
             self.regs[base] = (v >> 12) & 0xFF
             self.regs[base + 1] = (v >> 4) & 0xFF

@@ -84,7 +84,8 @@ class OptoNcdt1700Model(DeviceModel):
         self._last_truth = self._truth_mm()
 
     def _on_write(self, data: bytes) -> None:
-        raise UnexpectedAccess(f"{self.name}: command {data!r}: the command protocol is not modelled")
+        raise UnexpectedAccess(
+            f"{self.name}: command {data!r}: the command protocol is not modelled")
 
     def _restart_stream(self, t_ns: int) -> None:
         self._t0 = t_ns

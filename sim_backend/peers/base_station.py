@@ -81,6 +81,9 @@ class BaseStation:
         self.counts: Counter[str] = Counter()
         self._last: dict[int, tuple[float, bytes]] = {}
         self._names = {m.frame_id: m.name for m in self.port.db.messages}
+        #: telemetry is drained in batches (frames keep their wire timestamps)
+        self.record_period_ns = int(float(p.get("record_period_ms", 10.0)) * 1e6)
+        self._next_record_ns = 0
 
     # ------------------------------------------------------------------ physics step
     def step(self, t_ns: int, dt_s: float) -> None:
@@ -93,13 +96,17 @@ class BaseStation:
             self._send(t_ns, cmd)
         if self.estop_active and t_ns >= self._next_emcy_ns:
             self._send_emcy(t_ns)
+        if t_ns < self._next_record_ns:
+            return
+        self._next_record_ns = t_ns + self.record_period_ns
         frames, counts, last, names = self.frames, self.counts, self._last, self._names
         for msg in port.frames():
             aid = msg.arbitration_id
+            ts = msg.timestamp
             data = bytes(msg.data)
-            frames.append((msg.timestamp, aid, data))
+            frames.append((ts, aid, data))
             counts[names.get(aid) or f"0x{aid:03X}"] += 1
-            last[aid] = (msg.timestamp, data)
+            last[aid] = (ts, data)
 
     def _send(self, t_ns: int, cmd: str) -> None:
         if cmd == "estop":

@@ -84,7 +84,9 @@ class InverterParams:
 
     @property
     def fc_hz(self) -> float:
-        return self.carrier_hz if self.carrier_hz is not None else self.carrier_ratio * self.f_out_hz
+        if self.carrier_hz is not None:
+            return self.carrier_hz
+        return self.carrier_ratio * self.f_out_hz
 
     @property
     def tau_s(self) -> float:

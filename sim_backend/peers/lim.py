@@ -119,12 +119,18 @@ class LinearInductionMotor:
         f_v = v_mps / (2.0 * self.pole_pitch_m)
         if thrust_n == 0.0:
             return f_v
-        f = f_v + (self.f_sm if thrust_n > 0.0 else -self.f_sm) * 0.5
-        for _ in range(3):  # field weakening makes it implicit; converges in a few passes
+        # full flux first: the analytic stable-branch solution
+        f = f_v + self._x_for(thrust_n / self.f_b) * self.f_sm
+        for _ in range(4):  # field weakening makes it implicit; converges in a few passes
             k = self.flux_factor(f, vdc_v)
+            if k >= 1.0:
+                return f
             if k <= 0.0:
                 return f_v
-            f = f_v + self._x_for(thrust_n / (self.f_b * k)) * self.f_sm
+            f_new = f_v + self._x_for(thrust_n / (self.f_b * k)) * self.f_sm
+            if abs(f_new - f) < 1e-3:
+                return f_new
+            f = f_new
         return f
 
     def dc_power_w(self, thrust_n: float, f_hz: float) -> float:

@@ -44,7 +44,6 @@ frames go out with a wrong length). ``on=False`` clears each.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -154,14 +153,20 @@ class PeerPort:
         self.tx_frames += 1
         return True
 
-    def frames(self) -> Iterator[can.Message]:
-        recv = self.bus.recv
-        while True:
-            msg = recv()
-            if msg is None:
-                return
-            self.rx_frames += 1
-            yield msg
+    def frames(self) -> list[can.Message]:
+        """Frames whose last bit is on the wire by now, oldest first (what ``recv`` would
+        return one by one; taken from the controller's FIFO in one go, as a driver's receive
+        interrupt drains the message RAM). A bus-off controller receives nothing."""
+        bus = self.bus
+        q = bus.rx_queue
+        if not q or bus.bus_off:
+            return []
+        now_s = self.network.now_ns * 1e-9 + 1e-12
+        out = []
+        while q and q[0].timestamp <= now_s:
+            out.append(q.popleft())
+        self.rx_frames += len(out)
+        return out
 
     def decode(self, msg: can.Message, expected: Message) -> dict[str, float] | None:
         """Decoded signals of a frame on one of our IDs, or None (counted) if malformed."""

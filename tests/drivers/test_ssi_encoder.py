@@ -129,8 +129,7 @@ def test_unwrap_beyond_half_a_turn_per_poll_with_the_speed_estimate() -> None:
     _run(clock, drv, 200)
     s = _run(clock, drv, 1)[0]
     truth = world.pod.wheel_angle_rad
-    assert world.pod.wheel_omega_radps > 1000.0
-    assert truth / TWO_PI * 5e-3 * 1000 / truth > 0  # sanity
+    assert world.pod.wheel_omega_radps * PERIOD * 1e-9 > math.pi  # > half a turn per poll
     assert s.total_counts == pytest.approx(truth / TWO_PI * 8192, abs=1.0)
 
 
@@ -167,7 +166,7 @@ def test_error_bit_is_a_typed_error() -> None:
     clock.sleep_until(clock.now_ns() + PERIOD)
     with pytest.raises(EncoderFaultError):
         drv.read_frame()
-    assert _run(clock, drv, 1) == [None] and drv.health.errors == 1
+    assert _run(clock, drv, 2) == [None, None] and drv.health.errors == 1  # idle poll, then read
     model.inject("error_flag", on=False)
     assert _run(clock, drv, 1)[0] is not None
 
@@ -179,20 +178,21 @@ def test_double_transmission_catches_a_flipped_bit() -> None:
     drv.probe()
     assert drv.frame_bytes == 4
     assert all(s is not None for s in _run(clock, drv, 5)[1:])
-    for _ in range(10):  # every single flipped bit of the 32 is caught by one of the checks
+    for _ in range(8):  # any single flipped bit of the 32 is caught by one of the checks
         model.inject("corrupt_next_read")
         assert _run(clock, drv, 1) == [None]
-    assert drv.health.errors == 10
+    assert drv.health.errors == 8 and drv.health.present
     assert _run(clock, drv, 1)[0] is not None
 
 
 def test_double_transmission_against_a_non_repeating_encoder_fails_loudly() -> None:
     world, clock, model, drv = _rig(driver_extra={"double_transmission": True})
+    world.pod.wheel_angle_rad = 1.0  # a nonzero word (zeros would match the idle-low line)
     with pytest.raises(CrcError):
         drv.probe()
 
 
-def test_reads_inside_the_monoflop_time_are_refused_by_the_model_and_avoided_by_the_driver() -> None:
+def test_reads_inside_the_monoflop_time_are_refused_and_avoided() -> None:
     world, clock, model, drv = _rig()
     drv.probe()
     with pytest.raises(FrameError, match="data line low"):

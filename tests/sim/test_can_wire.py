@@ -102,3 +102,31 @@ def test_fd_frame_refused_on_classic_bus() -> None:
     net, a, b, c = _net()
     with pytest.raises(can.CanOperationError):
         a.send(can.Message(arbitration_id=0x100, data=bytes(12), is_fd=True))
+
+
+def _reference_bits(arb_id: int, data: bytes) -> int:
+    """Straightforward bit-by-bit construction and stuffing, to pin the fast path."""
+    bits = [0] + [(arb_id >> (10 - i)) & 1 for i in range(11)] + [0, 0, 0]
+    bits += [(len(data) >> (3 - i)) & 1 for i in range(4)]
+    for byte in data:
+        bits += [(byte >> (7 - i)) & 1 for i in range(8)]
+    crc = 0
+    for b in bits:
+        nxt = b ^ ((crc >> 14) & 1)
+        crc = (crc << 1) & 0x7FFF
+        if nxt:
+            crc ^= 0x4599
+    bits += [(crc >> (14 - i)) & 1 for i in range(15)]
+    stuffed, run_bit, run = 0, -1, 0
+    for b in bits:
+        run = run + 1 if b == run_bit else 1
+        run_bit = b
+        if run == 5:
+            stuffed += 1
+            run_bit, run = 1 - b, 1
+    return len(bits) + stuffed + 13
+
+
+@given(st.integers(0, 0x7FF), st.binary(min_size=0, max_size=8))
+def test_fast_frame_length_matches_bit_by_bit_reference(arb_id: int, data: bytes) -> None:
+    assert frame_bits(arb_id, False, data) == _reference_bits(arb_id, data)
