@@ -156,13 +156,14 @@ def run_soc(
     init_std: float,
     cfg: DekfConfig | None = None,
     sensors: SensorModel | None = None,
+    lead_rest_s: float = 30.0,
 ) -> dict[str, np.ndarray]:
     """One SOC run on the 108-cell pack. ``init_error=None``: the estimator starts from a
     stored SOC with a 1 % (1 sigma) error per cell; else from truth + ``init_error``."""
     rng = np.random.default_rng([seed, 101])
     pack = BatteryPack.hv(np.random.default_rng([seed, 1]), initial_soc=true_soc0)
     sens = Sensors(pack.n_cells, np.random.default_rng([seed, 2]), sensors or SensorModel())
-    prof = pod_profile(np.random.default_rng([seed, 3]), duration_s, SIM_DT_S)
+    prof = pod_profile(np.random.default_rng([seed, 3]), duration_s, SIM_DT_S, lead_rest_s)
     if init_error is None:
         soc0 = pack.true_soc() + 0.01 * rng.standard_normal(pack.n_cells)
     else:

@@ -157,6 +157,7 @@ class Ild1700Sample:
 class OptoNcdt1700(Driver):
     compatible: ClassVar[tuple[str, ...]] = ("microepsilon,ild1700",)
     #: 100 Hz: brake-pad travel feedback; each poll drains ~25 values of the 2.5 kHz stream
+    startup_ns: ClassVar[int] = 250_000_000  # the sensor boots ~200 ms before streaming
     default_rate_hz: ClassVar[float] = 100.0
 
     def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:

@@ -10,7 +10,7 @@ the data bytes; stuffing is counted run by run.
 from __future__ import annotations
 
 from functools import lru_cache
-from itertools import groupby
+import re
 
 CRC15_POLY = 0x4599
 TAIL_BITS = 1 + 2 + 7 + 3  # CRC delimiter, ACK slot + delimiter, EOF, intermission
@@ -33,6 +33,7 @@ def _make_table() -> list[int]:
 
 
 _TABLE = _make_table()
+_RUNS = re.compile(r"0+|1+")
 
 
 def crc15(bits: list[int] | str) -> int:
@@ -55,10 +56,12 @@ def stuffed_count(bits: list[int] | str) -> int:
     Within a run of equal bits a stuff bit follows every fifth; a stuff bit that ends a run
     has the value of the next run and counts as its first bit.
     """
+    if not isinstance(bits, str):
+        bits = "".join("1" if b else "0" for b in bits)
     stuff = 0
     carry = 0
-    for _, grp in groupby(bits):
-        e = sum(1 for _ in grp) + carry
+    for run in _RUNS.findall(bits):
+        e = len(run) + carry
         stuff += e // 5
         carry = 1 if e % 5 == 0 else 0
     return stuff

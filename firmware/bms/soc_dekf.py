@@ -59,9 +59,9 @@ class DekfConfig:
     coulomb_efficiency: float = 1.0
     # -- initial state uncertainty (1 sigma)
     soc_std0: float = 0.05
-    v_rc_std0_v: float = 0.01
+    v_rc_std0_v: float = 1.0e-3
     # -- noise
-    meas_noise_v: float = 3.0e-3
+    meas_noise_v: float = 5.0e-3
     #: unmodelled resistance (RC structure, tau spread): adds (this * i_env)^2 to the state
     #: filter's measurement variance, i_env being |i| with a fast rise and an exponential
     #: decay, so heavy current and the relaxation after it do not push SOC around
@@ -80,10 +80,10 @@ class DekfConfig:
     # -- parameter filter: initial sigma and random-walk sigma per sqrt(s); 0 = fixed
     r0_std0_ohm: float = 3.0e-4
     r1_std0_ohm: float = 2.0e-4
-    capacity_std0_ah: float = 0.5
+    capacity_std0_ah: float = 0.0
     r0_random_walk_ohm_per_sqrt_s: float = 2.0e-6
     r1_random_walk_ohm_per_sqrt_s: float = 1.0e-6
-    capacity_random_walk_ah_per_sqrt_s: float = 1.0e-5
+    capacity_random_walk_ah_per_sqrt_s: float = 0.0
     estimate_params: bool = True
     #: parameters are clipped to [lo, hi] times their nominal value
     param_bounds_rel: tuple[float, float] = (0.3, 3.0)

@@ -253,12 +253,14 @@ class PoseEstimator:
                     p22, p33, p34, p44,
                 )
                 if qm > 0.0:
-                    h = 0.5 * dt * dt
-                    p00 += h * h * qm
-                    p01 += h * dt * qm
-                    p02 += h * qm
-                    p11 += dt * dt * qm
-                    p12 += dt * qm
+                    # a jump of variance qm at an unknown (uniform) time inside the last step:
+                    # E[tau] = dt/2, E[tau^2] = dt^2/3 ... (the continuous white-jerk shape)
+                    dt2 = dt * dt
+                    p00 += dt2 * dt2 / 20.0 * qm
+                    p01 += dt2 * dt / 8.0 * qm
+                    p02 += dt2 / 6.0 * qm
+                    p11 += dt2 / 3.0 * qm
+                    p12 += 0.5 * dt * qm
                     p22 += qm
             else:
                 self._acc_run = 0

@@ -17,7 +17,8 @@ Sensors, all sampled at ``rate_hz`` (100 Hz) on the tick grid t_k = k / rate_hz:
 * Absolute encoder on wheel B: floor(N theta / 2 pi) total counts (multi-turn).
   Both wheels have a seeded radius error (the firmware only knows the nominal radius).  The tach
   and the encoder sit on different wheels, so a tach-wheel slip shows as a tach/encoder mismatch.
-* Strips every 30.48 m: one edge time stamp (with jitter) per crossing, delivered at the first tick
+* Strips every 30.48 m (each placed with a seeded +-1 cm error the firmware does not know): one
+  edge time stamp (with jitter) per crossing, delivered at the first tick
   at or after it; optional miss probability and spurious edges (Poisson in time).
 * ``slip``: during heavy acceleration (|a| > threshold) the tach wheel over-speeds by
   ``slip_fraction`` (first-order onset and recovery).
@@ -72,6 +73,7 @@ class SyntheticRunConfig:
     encoder_counts_per_rev: int = 4096
     strip_spacing_m: float = 30.48
     strip_time_jitter_s: float = 2e-4
+    strip_placement_sigma_m: float = 0.01
     strip_miss_prob: float = 0.0
     spurious_strip_rate_hz: float = 0.0
     drop: frozenset[str] = frozenset()
@@ -245,6 +247,7 @@ def generate_run(cfg: SyntheticRunConfig | None = None) -> SyntheticRun:
     # strips
     n_strips = int(math.floor(cfg.track_length_m / cfg.strip_spacing_m + 1e-9))
     s_pos = cfg.strip_spacing_m * np.arange(1, n_strips + 1)
+    s_pos = s_pos + cfg.strip_placement_sigma_m * rng.standard_normal(n_strips)
     cross = []
     for sj in s_pos:
         kk = int(np.searchsorted(xs, sj))
@@ -325,6 +328,7 @@ def pose_config_for(cfg: SyntheticRunConfig, **overrides: object) -> PoseEstimat
         "tach_min_omega_radps": 2.0 * math.pi / (cfg.tach_ppr * cfg.tach_timeout_s),
         "encoder_scale_sigma": cfg.radius_error_sigma,
         "strip_time_sigma_s": cfg.strip_time_jitter_s,
+        "strip_sigma_m": max(cfg.strip_placement_sigma_m, 1e-4),
     }
     base.update(overrides)
     return PoseEstimatorConfig(**base)  # type: ignore[arg-type]

@@ -134,7 +134,7 @@ class PoseEstimatorConfig:
     first_strip_m: float | None = None  # None: the first strip lies one spacing from the start
     track_length_m: float = 1250.0
     # acceleration process model: random walk driven by white jerk
-    accel_rw_sigma: float = 5.0  # sqrt of the jerk PSD, m/s^2/sqrt(s)
+    accel_rw_sigma: float = 2.0  # sqrt of the jerk PSD, m/s^2/sqrt(s)
     accel_noise_model: str = "continuous"  # "continuous" white jerk, or "piecewise" increments
     # IMUs (measure a + b_i)
     imu_sigma_mps2: tuple[float, float] = (0.06, 0.08)
@@ -159,7 +159,7 @@ class PoseEstimatorConfig:
     # strips at first_strip_m + j * spacing
     strip_sigma_m: float = 0.01  # strip placement
     strip_time_sigma_s: float = 2e-4  # edge time-stamp jitter
-    strip_gate_sigma: float = 3.0  # k in |x_pred - s_j| < k sigma
+    strip_gate_sigma: float = 4.0  # k in |x_pred - s_j| < k sigma
     strip_window_m: float = 3.0  # physical association window (< spacing / 2)
     strip_latency_s: float = 0.05  # edges may arrive this late; used to declare a strip missed
     # gating and manoeuvre handling

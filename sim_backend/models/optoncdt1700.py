@@ -18,7 +18,15 @@ a write to this port is an ``UnexpectedAccess`` (the command protocol is not mod
 
 from __future__ import annotations
 
-from drivers.optoncdt1700 import BITS_PER_BYTE, DIGITAL_MAX_VALID, encode_value, mm_to_digital
+import numpy as np
+
+from drivers.optoncdt1700 import (
+    BITS_PER_BYTE,
+    DIGITAL_MAX_VALID,
+    SCALE,
+    encode_value,
+    mm_to_digital,
+)
 from sim_backend.buses import SimSerialPort
 from sim_backend.device_model import DeviceModel, UnexpectedAccess
 from sim_backend.world import World
@@ -154,6 +162,37 @@ class OptoNcdt1700Model(DeviceModel):
         x = self._last_truth + (truth_now - self._last_truth) * min(max(frac, 0.0), 1.0)
         return self._digital(x + self.noise(self.noise_mm))
 
+    def _emit_batch(self, now: int, period_ns: float, truth_now: float) -> None:
+        """Fault-free fast path: every value whose second byte is on the wire by ``now``,
+        made with array operations. Same bytes as the per-byte path (same noise stream)."""
+        last = int((now - self._t0 - 2 * self.byte_ns) // period_ns)
+        n = last - self._k + 1
+        if n <= 0:
+            return
+        k = np.arange(self._k, last + 1)
+        t_k = self._t0 + np.round(k * period_ns).astype(np.int64)
+        keep = t_k + 2 * self.byte_ns <= now
+        n = int(keep.sum())
+        if n <= 0:
+            return
+        t_k = t_k[:n]
+        span = now - self._last_pump_ns
+        frac = np.ones(n) if span <= 0 else np.clip((t_k - self._last_pump_ns) / span, 0.0, 1.0)
+        x = self._last_truth + (truth_now - self._last_truth) * frac
+        if self.noise_scale != 0.0 and self.noise_mm != 0.0:
+            x = x + self.rng.normal(0.0, self.noise_mm * self.noise_scale, n)
+        mr = self.measuring_range_mm
+        d = np.clip(np.round((x / mr + 0.01) / SCALE), 0, DIGITAL_MAX_VALID).astype(np.int64)
+        d = np.where(x < -0.01 * mr, CODE_TOO_CLOSE, np.where(x > 1.01 * mr, CODE_TOO_FAR, d))
+        out = np.empty(2 * n, dtype=np.uint8)
+        out[0::2] = 0x80 | (d >> 7)
+        out[1::2] = d & 0x7F
+        assert self.port is not None
+        self.port.emit(out.tobytes())
+        self.bytes_sent += 2 * n
+        self.values_sent += n
+        self._k += n
+
     def _emit(self, b: int) -> None:
         if self._loss_count > 0:
             self._loss_count -= 1
@@ -182,6 +221,10 @@ class OptoNcdt1700Model(DeviceModel):
             self._boot_until = None
         period_ns = 1e9 / self.rate_hz
         silent = self.faults.dead or self.faults.nack
+        if (not self._pending and not silent and self._frozen is None
+                and self._error_code is None and self._loss_count <= 0
+                and self._loss_prob <= 0.0 and self._corrupt_count <= 0):
+            self._emit_batch(now, period_ns, truth_now)
         while True:
             if not self._pending:
                 t_k = self._t0 + int(round(self._k * period_ns))

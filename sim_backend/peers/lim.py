@@ -142,18 +142,40 @@ class LinearInductionMotor:
         """Limit a thrust demand by the inverter and find the frequency.
 
         Returns ``(thrust_n, f_hz, p_dc_w, limited)``; ``limited`` is True when the current,
-        voltage (field weakening) or DC power limit cut the demand.
+        voltage (field weakening) or DC power limit cut the demand. (Called every sub-step:
+        the full-flux case is solved inline, field weakening falls back to the iteration.)
         """
-        demand = max(-self.max_thrust_n, min(self.max_thrust_n, thrust_demand_n))
-        limited = demand != thrust_demand_n
-        f = self.frequency_for(demand, v_mps, vdc_v)
-        thrust = self.thrust_n(f, v_mps, vdc_v)
+        lim = self.max_thrust_n
+        demand = thrust_demand_n
+        limited = False
+        if demand > lim:
+            demand, limited = lim, True
+        elif demand < -lim:
+            demand, limited = -lim, True
+        if vdc_v <= 0.0:
+            return 0.0, 0.0, 0.0, demand != 0.0
+        two_tau = 2.0 * self.pole_pitch_m
+        f_v = v_mps / two_tau
+        r = demand / self.f_b
+        if r >= 1.0 or r <= -1.0:
+            x = 1.0 if r > 0.0 else -1.0
+        elif r == 0.0:
+            x = 0.0
+        else:
+            x = (1.0 - math.sqrt(1.0 - r * r)) / r
+        f = f_v + x * self.f_sm
+        if self.v_per_hz * abs(f) <= self.inverter.m_max * vdc_v * 0.5:
+            thrust = self.f_b * 2.0 * x / (1.0 + x * x)
+        else:
+            f = self.frequency_for(demand, v_mps, vdc_v)
+            thrust = self.thrust_n(f, v_mps, vdc_v)
         if abs(thrust) < abs(demand) - 1e-6:
             limited = True
-        p_dc = self.dc_power_w(thrust, f)
+        p_gap = thrust * two_tau * f
+        p_dc = (p_gap / self.eta if p_gap >= 0.0 else p_gap * self.eta) + self.idle_w
         p_max = vdc_v * self.max_dc_current_a
         if p_dc > p_max:
-            v_s = self.sync_speed_mps(f)
+            v_s = two_tau * f
             if v_s > 0.0:
                 demand = max(0.0, (p_max - self.idle_w) * self.eta / v_s)
                 f = self.frequency_for(demand, v_mps, vdc_v)

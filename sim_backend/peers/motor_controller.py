@@ -337,6 +337,7 @@ class MotorController:
     def _control(self, t_ns: int, dt_s: float) -> None:
         world = self.world
         elec = world.elec
+        inv = self.inverter
         v = world.pod.velocity_mps
         self.speed_mps = v * self.position_scale
         self.position_m += self.speed_mps * dt_s
@@ -357,7 +358,7 @@ class MotorController:
             self.thrust_demand_n = 0.0
             self.output_freq_hz = 0.0
             self._speed_int = 0.0
-            self.inverter.set_output(0.0, 0.0)
+            inv.frequency_hz, inv.m = 0.0, 0.0
             p_dc = self.lim.idle_w if (vdc > 0.0 and not self.silent) else 0.0
         elif self.stuck_thrust:
             thrust = self.thrust_n
@@ -379,8 +380,8 @@ class MotorController:
             # the DC power follows the delivered thrust, not the target
             p_dc = self.lim.dc_power_w(self.thrust_n, f)
             self.output_freq_hz = f
-            self.inverter.set_output(f, self.inverter.modulation_for(
-                self.lim.v_per_hz * abs(f), vdc))
+            m = 2.0 * self.lim.v_per_hz * abs(f) / vdc  # V/f law, clamped at the inverter's
+            inv.frequency_hz, inv.m = f, m if m < inv.m_max else inv.m_max
         self.dc_power_w = p_dc
         self.dc_current_a = p_dc / vdc if vdc > 1.0 else 0.0
         if self.drives_world_current:

@@ -184,7 +184,7 @@ class PneumaticBrakes:
         self.target_pa = target
         p = self.pressure_pa
         p += (target - p) * (self._a_fill if target > p else self._a_exh)
-        if target == 0.0 and p < 1.0:
+        if target == 0.0 and p < 100.0:  # vented: below 1 mbar gauge counts as empty
             p = 0.0
         self.pressure_pa = p
         goal = self.travel_for(p)
