@@ -43,13 +43,15 @@ class PodCfg(Strict):
 
 
 class ProfileCfg(Strict):
-    """Planned run: accelerate, cruise (coast), brake to a stop before the track end."""
+    """Planned run: accelerate to the top speed, coast, brake to a stop at the planned stop
+    point (track length minus ``stop_margin_m``); the braking point follows from the speed
+    and ``brake_decel_mps2``."""
 
     launch_at_s: float = Field(2.0, ge=0)
-    accel_mps2: float = Field(8.0, gt=0, le=30)
-    top_speed_mps: float = Field(50.0, gt=0, le=200)
-    coast_s: float = Field(3.0, ge=0)
-    brake_decel_mps2: float = Field(9.0, gt=0, le=30)
+    accel_mps2: float = Field(4.0, gt=0, le=30)
+    top_speed_mps: float = Field(25.0, gt=0, le=200)
+    brake_decel_mps2: float = Field(7.0, gt=0, le=30)
+    #: the planned stop point is this far before the track end
     stop_margin_m: float = Field(100.0, ge=0)
 
 

@@ -26,5 +26,6 @@ def configure_world(pod: Any, cfg: dict[str, Any]) -> dict[str, Any]:
         from sim_backend.peers import install_peers
     except ImportError:  # peers not in this build
         return parts
-    parts.update(install_peers(pod, cfg))
+    peer_cfg = {k: v for k, v in cfg.items() if k not in ("track", "pod", "profile", "packs")}
+    parts.update(install_peers(pod, peer_cfg))
     return parts

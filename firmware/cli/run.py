@@ -97,15 +97,32 @@ class SimRun:
 
         return pace
 
+    def node_params(self) -> dict[str, dict[str, Any]]:
+        """What the nodes are told by the operator's run plan (as on the real pod, where the
+        plan is loaded before a run): profile, track geometry, pod constants."""
+        sc = self.scenario
+        pr = sc.profile
+        plan = {"accel_mps2": pr.accel_mps2, "top_speed_mps": pr.top_speed_mps,
+                "brake_decel_mps2": pr.brake_decel_mps2}
+        return {
+            "vehicle": {**plan, "mass_kg": sc.pod.mass_kg,
+                        "stop_target_m": sc.track.length_m - pr.stop_margin_m},
+            "nav": {**plan, "wheel_radius_m": sc.pod.wheel_radius_m,
+                    "strip_spacing_m": sc.track.strip_spacing_m,
+                    "track_length_m": sc.track.length_m},
+        }
+
     def world_config(self) -> dict[str, Any]:
         """The scenario as plain data for the simulated world."""
         sc = self.scenario
         return {"track": sc.track.model_dump(), "pod": sc.pod.model_dump(),
-                "profile": sc.profile.model_dump()}
+                "profile": sc.profile.model_dump(), "mass_kg": sc.pod.mass_kg,
+                "launch_at_s": sc.profile.launch_at_s}
 
     def run(self) -> RunResult:
         sc = self.scenario
         asm = build_sim(sc.seed, world_config=self.world_config(),
+                        node_params=self.node_params(),
                         pacer=self._pacer() if self.realtime else None)
         self.asm = asm
         for node in asm.nodes:
@@ -113,12 +130,14 @@ class SimRun:
         sched = Scheduler(asm.clock, asm.nodes, cost_ns=time.perf_counter_ns)
         injector = FaultInjector(asm, sc)
         injector.schedule_all()
+        self.telemetry = Telemetry(asm)
+        sched.on_tick.append(self.telemetry.sample)
         t_end = int(round(sc.duration_s * 1e9))
         wall0 = time.perf_counter()
         sched.run_until(t_end)
         asm.clock.sleep_until(t_end)
         wall = time.perf_counter() - wall0
-        summary = build_summary(sc, asm, wall, injector)
+        summary = build_summary(sc, asm, wall, injector, self.telemetry)
         failed = check_expectations(sc, summary, asm)
         for node in asm.nodes:
             if node.bus is not None:
@@ -186,6 +205,61 @@ class FaultInjector:
         raise InputError(f"fault kind {kind!r} is not supported by this build yet")
 
 
+class Telemetry:
+    """Truth against estimates, sampled every 10 ms of simulated time (the CLI sees both)."""
+
+    FIELDS = ("t_s", "x_true_m", "v_true_mps", "a_true_mps2", "x_est_m", "v_est_mps",
+              "a_est_mps2", "x_paper_m", "v_paper_mps", "a_paper_mps2", "state")
+
+    def __init__(self, asm: Any) -> None:
+        self.asm = asm
+        self.nodes = {n.name: n for n in asm.nodes}
+        self.rows: list[tuple[float, ...]] = []
+        self._next = 0
+
+    def sample(self, t_ns: int) -> None:
+        if t_ns < self._next:
+            return
+        self._next = t_ns + 10_000_000
+        pod = self.asm.sim.world.pod
+        nav = self.nodes.get("nav")
+        est = getattr(nav, "estimate", None)
+        pap = getattr(nav, "paper_estimate", None)
+        veh = self.nodes.get("vehicle")
+        state = int(veh.sm.state) if veh is not None and hasattr(veh, "sm") else -1
+        nan = float("nan")
+        self.rows.append((
+            t_ns * 1e-9, pod.position_m, pod.velocity_mps, pod.accel_mps2,
+            est.position_m if est else nan, est.velocity_mps if est else nan,
+            est.accel_mps2 if est else nan, pap.position_m if pap else nan,
+            pap.velocity_mps if pap else nan, pap.accel_mps2 if pap else nan, state))
+
+    def estimation(self) -> dict[str, Any]:
+        import numpy as np
+
+        if not self.rows:
+            return {}
+        a = np.asarray(self.rows, dtype=float)
+        ok = ~np.isnan(a[:, 4])
+        if not ok.any():
+            return {}
+        dx, dv, da = (a[ok, 4] - a[ok, 1]), (a[ok, 5] - a[ok, 2]), (a[ok, 6] - a[ok, 3])
+
+        def rms(x):
+            return round(float(np.sqrt(np.mean(x * x))), 4)
+
+        pok = ~np.isnan(a[:, 7])
+        out = {"position_rmse_m": rms(dx), "velocity_rmse_mps": rms(dv),
+               "acceleration_rmse_mps2": rms(da),
+               "max_position_error_m": round(float(np.max(np.abs(dx))), 4)}
+        if pok.any():
+            out["paper_method"] = {
+                "position_rmse_m": rms(a[pok, 7] - a[pok, 1]),
+                "velocity_rmse_mps": rms(a[pok, 8] - a[pok, 2]),
+                "acceleration_rmse_mps2": rms(a[pok, 9] - a[pok, 3])}
+        return out
+
+
 def _percentile_fields(node: Any) -> dict[str, Any]:
     st = node.stats
     return {"ticks": st.ticks, "overruns": st.overruns,
@@ -193,7 +267,8 @@ def _percentile_fields(node: Any) -> dict[str, Any]:
             "tick_cost_us_p99": round(st.percentile_us(99), 2)}
 
 
-def build_summary(sc: Scenario, asm: Any, wall_s: float, injector: FaultInjector) -> dict[str, Any]:
+def build_summary(sc: Scenario, asm: Any, wall_s: float, injector: FaultInjector,
+                  telemetry: Telemetry | None = None) -> dict[str, Any]:
     net = asm.sim.can
     nodes = {n.name: _percentile_fields(n) for n in asm.nodes}
     sensors: dict[str, Any] = {}
@@ -222,7 +297,54 @@ def build_summary(sc: Scenario, asm: Any, wall_s: float, injector: FaultInjector
         extra = n.summary()
         if extra:
             summary.setdefault("node_detail", {})[n.name] = extra
+    nodes_by_name = {n.name: n for n in asm.nodes}
+    veh = nodes_by_name.get("vehicle")
+    if veh is not None and hasattr(veh, "sm"):
+        summary["final_state"] = veh.sm.name
+        r = veh.ebp.record
+        summary["emergency"] = {
+            "triggered": r is not None, "reason": r.reason if r else None,
+            "t_s": round(r.t_trigger_ns * 1e-9, 6) if r else None,
+            "sender": r.sender if r else None}
+    world = asm.sim.world
+    summary["stop_position_m"] = round(world.pod.position_m, 3)
+    summary["track_end_margin_m"] = round(world.track.length_m - world.pod.position_m, 3)
+    _fill_fault_latencies(summary["faults"], asm)
+    if telemetry is not None:
+        est = telemetry.estimation()
+        nav = nodes_by_name.get("nav")
+        if est and nav is not None and getattr(nav, "estimate", None) is not None:
+            est["strips_seen"] = nav.estimate.strips_seen
+            est["strips_missed"] = nav.estimate.strips_missed
+        if est:
+            summary["estimation"] = est
+    power = nodes_by_name.get("power")
+    if power is not None and hasattr(power, "soc_filter"):
+        summary["bms"] = {k: v for k, v in power.summary().items()
+                          if k in ("faults", "balancing_cells_max", "min_cell_v", "max_cell_v",
+                                   "max_temp_c")}
+        summary["bms"]["faults"] = [
+            {"t_s": round(t * 1e-9, 4), "reason": r, "detail": d}
+            for t, r, d in power.fault_events]
     return summary
+
+
+def _fill_fault_latencies(records: list[dict[str, Any]], asm: Any) -> None:
+    """Detection: the first fault any node declared at or after the injection. Brake
+    command: the vehicle's emergency brake command at or after the detection. Both are
+    simulated-clock times, CAN arbitration and frame time included."""
+    events = sorted((t, n.name, r) for n in asm.nodes for (t, r, _d) in n.fault_events)
+    veh = next((n for n in asm.nodes if n.name == "vehicle"), None)
+    rec = veh.ebp.record if veh is not None and hasattr(veh, "ebp") else None
+    for f in records:
+        t_inj = int(round(f["injected_t_s"] * 1e9))
+        hit = next(((t, who, r) for t, who, r in events if t >= t_inj), None)
+        if hit is not None:
+            f["detected_t_s"] = round(hit[0] * 1e-9, 6)
+            f["detected_by"] = hit[1]
+            f["detected_reason"] = hit[2]
+        if rec is not None and rec.t_brake_cmd_ns is not None and rec.t_brake_cmd_ns >= t_inj:
+            f["brake_cmd_t_s"] = round(rec.t_brake_cmd_ns * 1e-9, 6)
 
 
 def check_expectations(sc: Scenario, summary: dict[str, Any], asm: Any) -> list[str]:

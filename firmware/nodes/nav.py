@@ -1,8 +1,28 @@
-"""Navigation controller (BeagleBone Black): pose estimation, publishes the pose."""
+"""Navigation controller (BeagleBone Black): pose estimation, publishes the pose.
+
+Inputs: its own BNO055 (IMU #1, 100 Hz) and, over CAN from the rear module, IMU #2
+(REAR_IMU, REAR_IMU_QUAT), the tachometer and encoder (REAR_ODOMETRY) and strip crossings
+(REAR_STRIP); the vehicle controller's state (VC_STATE) gives the planned A-t curve. Two
+estimators run side by side every 10 ms: ours (``PoseEstimator``, published as NAV_POSE and
+used by the vehicle) and the paper's hierarchical filter (NAV_POSE_PAPER, for comparison).
+Divergence or the loss of every position source is raised as an emergency.
+"""
 
 from __future__ import annotations
 
-from firmware.runtime.node import Node
+import math
+from typing import Any
+
+from firmware.nav.attitude import AttitudeAverager
+from firmware.nav.paper_kf import PaperHierarchicalKF
+from firmware.nav.pose_ekf import PoseEstimator
+from firmware.nav.types import NavInputs, PaperKFConfig, PoseEstimate, PoseEstimatorConfig
+from firmware.runtime.node import Node, Task
+from firmware.vehicle.profile import RunPlan
+from firmware.vehicle.state_machine import PodState
+
+FRESH_NS = 25_000_000
+SOURCE_BITS = {"imu1": 0, "imu2": 1, "tach": 2, "encoder": 3, "strips": 4}
 
 
 class NavigationController(Node):
@@ -10,5 +30,174 @@ class NavigationController(Node):
     heartbeat_message = "HB_NAV"
 
     def setup(self) -> None:
+        c = self.config
+        geometry = {
+            "wheel_radius_m": float(c.get("wheel_radius_m", 0.1)),
+            "encoder_counts_per_rev": int(c.get("encoder_counts_per_rev", 8192)),
+            "strip_spacing_m": float(c.get("strip_spacing_m", 30.48)),
+            "track_length_m": float(c.get("track_length_m", 1250.0)),
+        }
+        self.ours = PoseEstimator(PoseEstimatorConfig(**geometry))
+        self.paper = PaperHierarchicalKF(PaperKFConfig(**geometry))
+        self.attitude = AttitudeAverager()
+        self.plan = RunPlan(accel_mps2=float(c.get("accel_mps2", 4.0)),
+                            top_speed_mps=float(c.get("top_speed_mps", 25.0)),
+                            brake_decel_mps2=float(c.get("brake_decel_mps2", 7.0)))
+        self.vc_state = PodState.BOOT
+        self.launch_t: int | None = None
+        self.rear_imu: tuple[int, float] | None = None
+        self.rear_quat: tuple[int, tuple[float, float, float, float]] | None = None
+        self.odometry: tuple[int, dict[str, Any]] | None = None
+        self.strip_times: list[int] = []
+        self.estimate: PoseEstimate | None = None
+        self.paper_estimate: PoseEstimate | None = None
+        self.estimates: list[tuple[int, float, float, float, float, float, float]] = []
+        self._counters: dict[str, int] = {}
+        self.subscribe("REAR_IMU", self._on_rear_imu)
+        self.subscribe("REAR_IMU_QUAT", self._on_rear_quat)
+        self.subscribe("REAR_ODOMETRY", self._on_odometry)
+        self.subscribe("REAR_STRIP", self._on_strip)
+        self.subscribe("VC_STATE", self._on_vc_state)
         self.probe_devices()
         super().setup()
+
+    def rate_table(self) -> list[Task]:
+        tasks = []
+        if "bno055" in self.devices:
+            tasks.append(self.device_task("bno055", 100))
+        tasks += [
+            Task("estimate", 100, 500, self._estimate, "logic"),
+            Task("send_pose", 100, 200, self._send_pose, "tx"),
+            Task("send_status", 10, 200, self._send_status, "tx"),
+        ]
+        return tasks
+
+    # receive ------------------------------------------------------------------------------
+    def _on_rear_imu(self, sig: dict[str, Any], t_ns: int) -> None:
+        if int(sig["health"]) == 0:
+            self.rear_imu = (t_ns, float(sig["lin_accel_x_mps2"]))
+
+    def _on_rear_quat(self, sig: dict[str, Any], t_ns: int) -> None:
+        q = (float(sig["qw"]), float(sig["qx"]), float(sig["qy"]), float(sig["qz"]))
+        if abs(sum(v * v for v in q) - 1.0) < 0.05:
+            self.rear_quat = (t_ns, q)
+
+    def _on_odometry(self, sig: dict[str, Any], t_ns: int) -> None:
+        self.odometry = (t_ns, sig)
+
+    def _on_strip(self, sig: dict[str, Any], t_ns: int) -> None:
+        # t_us is the rear module's clock modulo 2^32 us (all boards share the pod time base)
+        now_us = t_ns // 1000
+        age_us = (now_us - int(sig["t_us"])) % (1 << 32)
+        self.strip_times.append(t_ns - age_us * 1000)
+
+    def _on_vc_state(self, sig: dict[str, Any], t_ns: int) -> None:
+        st = PodState(int(sig["state"])) if int(sig["state"]) in iter(PodState) else None
+        if st is None:
+            return
+        if st is PodState.ACCELERATING and self.vc_state is not PodState.ACCELERATING:
+            self.launch_t = t_ns
+        self.vc_state = st
+
+    # estimation ---------------------------------------------------------------------------
+    def _planned_accel(self, t_ns: int) -> float:
+        st = self.vc_state
+        if st is PodState.ACCELERATING and self.launch_t is not None:
+            return self.plan.planned_accel((t_ns - self.launch_t) * 1e-9, False, False)
+        if st in (PodState.BRAKING, PodState.EMERGENCY_BRAKING):
+            return -self.plan.brake_decel_mps2 if self.estimate is None or \
+                self.estimate.velocity_mps > 0.1 else 0.0
+        return 0.0
+
+    def _inputs(self, t_ns: int) -> NavInputs:
+        imu1 = self.topics.get("bno055")
+        fresh1 = imu1 is not None and (self.topics.age_ns("bno055", t_ns) or 0) <= FRESH_NS \
+            and not imu1.suspect
+        a1 = imu1.linear_accel_mps2[0] if fresh1 else None
+        q1 = tuple(imu1.quaternion) if fresh1 else None
+        a2 = self.rear_imu[1] if self.rear_imu and t_ns - self.rear_imu[0] <= FRESH_NS else None
+        q2 = self.rear_quat[1] if self.rear_quat and t_ns - self.rear_quat[0] <= FRESH_NS \
+            else None
+        omega = counts = None
+        if self.odometry and t_ns - self.odometry[0] <= FRESH_NS:
+            sig = self.odometry[1]
+            if int(sig["tach_health"]) == 0:
+                omega = float(sig["wheel_omega_radps"])
+            if int(sig["encoder_health"]) == 0:
+                counts = int(sig["encoder_counts"])
+        strips = tuple(self.strip_times)
+        self.strip_times.clear()
+        return NavInputs(t_ns=t_ns, imu_accel_mps2=(a1, a2), imu_quat=(q1, q2),
+                         wheel_omega_radps=omega, encoder_counts=counts, strip_t_ns=strips,
+                         planned_accel_mps2=self._planned_accel(t_ns))
+
+    def _estimate(self, t_ns: int) -> None:
+        inputs = self._inputs(t_ns)
+        self.estimate = est = self.ours.step(inputs)
+        self.paper_estimate = pe = self.paper.step(inputs)
+        self.attitude_estimate = self.attitude.step(t_ns, inputs.imu_quat)
+        self.estimates.append((t_ns, est.position_m, est.velocity_mps, est.accel_mps2,
+                               pe.position_m, pe.velocity_mps, pe.accel_mps2))
+        if est.diverged:
+            reason = "no_position_source" if est.diverged_reason == "no_position_source" \
+                else "estimator_divergence"
+            self.raise_emergency(reason, 0, t_ns)
+
+    # transmit -----------------------------------------------------------------------------
+    def _count(self, name: str, mod: int = 256) -> int:
+        c = (self._counters.get(name, 0) + 1) % mod
+        self._counters[name] = c
+        return c
+
+    @staticmethod
+    def _clip(v: float, lo: float, hi: float, step: float) -> float:
+        return min(max(round(v / step) * step, lo), hi)
+
+    def _send_pose(self, t_ns: int) -> None:
+        e = self.estimate
+        if e is None:
+            return
+        valid = not e.diverged and bool(e.active_sources & {"encoder", "tach", "strips"})
+        self.send("NAV_POSE", {
+            "position_m": self._clip(e.position_m, 0.0, 16777.215, 0.001),
+            "velocity_mps": self._clip(e.velocity_mps, -327.68, 327.67, 0.01),
+            "accel_mps2": self._clip(e.accel_mps2, -327.68, 327.67, 0.01),
+            "valid": int(valid), "diverged": int(e.diverged),
+            "counter": self._count("pose", 16)})
+        p = self.paper_estimate
+        if p is not None:
+            self.send("NAV_POSE_PAPER", {
+                "position_m": self._clip(p.position_m, 0.0, 16777.215, 0.001),
+                "velocity_mps": self._clip(p.velocity_mps, -327.68, 327.67, 0.01),
+                "accel_mps2": self._clip(p.accel_mps2, -327.68, 327.67, 0.01),
+                "counter": self._count("paper")})
+
+    def _send_status(self, t_ns: int) -> None:
+        e = self.estimate
+        if e is None:
+            return
+        sources = 0
+        for name, bit in SOURCE_BITS.items():
+            if name in e.active_sources:
+                sources |= 1 << bit
+        imu_health = self.device_health("bno055")
+        self.send("NAV_STATUS", {
+            "strips_seen": min(e.strips_seen, 65535), "strips_missed": min(e.strips_missed, 255),
+            "sources": sources,
+            "position_std_m": self._clip(max(e.position_var, 0.0) ** 0.5, 0.0, 65.535, 0.001),
+            "imu_health": imu_health, "counter": self._count("status")})
+        a = self.attitude_estimate
+        self.send("NAV_ATTITUDE", {
+            "roll_deg": self._clip(math.degrees(a.roll_rad), -180.0, 180.0, 0.01),
+            "pitch_deg": self._clip(math.degrees(a.pitch_rad), -90.0, 90.0, 0.01),
+            "yaw_deg": self._clip(math.degrees(a.yaw_rad) % 360.0, 0.0, 360.0, 0.01),
+            "imu_count": min(a.n_sources, 2), "counter": self._count("att")})
+
+    def health_bits(self) -> int:
+        return 1 if self.device_health("bno055") else 0
+
+    def summary(self) -> dict[str, Any]:
+        e = self.estimate
+        return {} if e is None else {"strips_seen": e.strips_seen,
+                                     "strips_missed": e.strips_missed,
+                                     "active_sources": sorted(e.active_sources)}

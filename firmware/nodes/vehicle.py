@@ -29,10 +29,9 @@ class VehicleController(Node):
     def setup(self) -> None:
         c = self.config
         self.plan = RunPlan(
-            accel_mps2=float(c.get("accel_mps2", 8.0)),
-            top_speed_mps=float(c.get("top_speed_mps", 50.0)),
-            coast_s=float(c.get("coast_s", 3.0)),
-            brake_decel_mps2=float(c.get("brake_decel_mps2", 9.0)),
+            accel_mps2=float(c.get("accel_mps2", 4.0)),
+            top_speed_mps=float(c.get("top_speed_mps", 25.0)),
+            brake_decel_mps2=float(c.get("brake_decel_mps2", 7.0)),
             stop_target_m=float(c.get("stop_target_m", 1150.0)),
         )
         self.mass_kg = float(c.get("mass_kg", 250.0))

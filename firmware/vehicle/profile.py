@@ -10,10 +10,9 @@ class RunPlan:
     """Accelerate at ``accel_mps2`` to ``top_speed_mps``, coast, brake to stop at
     ``stop_target_m`` (track length minus a margin)."""
 
-    accel_mps2: float = 8.0
-    top_speed_mps: float = 50.0
-    coast_s: float = 3.0
-    brake_decel_mps2: float = 9.0
+    accel_mps2: float = 4.0
+    top_speed_mps: float = 25.0
+    brake_decel_mps2: float = 7.0
     stop_target_m: float = 1150.0
     #: extra distance covered while the brakes build up (actuator lag), s
     brake_lag_s: float = 0.15

@@ -11,10 +11,12 @@ after the dynamics). It creates and registers, in this stepping order:
 3. ``dynamics`` (``PodDynamics``: thrust from the motor controller, friction from the brakes);
 4. ``base_station`` (CAN node ``base``; arm at 0.5 s, launch at ``launch_at_s``).
 
-Each is also put in ``pod.world.parts`` under its name. ``params`` (all optional)::
+Each is also put in ``pod.world.parts`` under its name. ``params`` (all optional; the
+scenario-shaped dict ``sim_backend.setup.configure_world`` passes works as it is: its
+``pod.mass_kg`` and ``profile.launch_at_s`` are read too)::
 
-    {"mass_kg": 250.0,             # shortcut for dynamics.mass_kg
-     "launch_at_s": 2.0,           # shortcut for the base station's default schedule
+    {"mass_kg": 250.0,             # or {"pod": {"mass_kg": ..}}: dynamics.mass_kg
+     "launch_at_s": 2.0,           # or {"profile": {"launch_at_s": ..}}: base station default
      "schedule": [(0.5, "arm"), (2.0, "launch")],   # base station schedule (overrides)
      "dynamics": {...}, "brakes": {...}, "motor_controller": {...},
      "lim": {...}, "inverter": {...}, "base_station": {...},
@@ -44,8 +46,9 @@ def install_peers(pod: Any, params: dict | None = None) -> dict[str, object]:
     mc = MotorController(world, pod.can, p.get("motor_controller"), lim=lim, inverter=inverter)
     brakes = PneumaticBrakes(world, p.get("brakes"))
     dyn_params = dict(p.get("dynamics") or {})
-    if "mass_kg" in p:
-        dyn_params.setdefault("mass_kg", p["mass_kg"])
+    mass = p.get("mass_kg", (p.get("pod") or {}).get("mass_kg"))
+    if mass is not None:
+        dyn_params.setdefault("mass_kg", float(mass))
     dynamics = PodDynamics(world, dyn_params, propulsion=mc, brakes=brakes)
     out: dict[str, object] = {"motor_controller": mc, "lim": lim, "inverter": inverter,
                               "brakes": brakes, "dynamics": dynamics}
@@ -53,8 +56,9 @@ def install_peers(pod: Any, params: dict | None = None) -> dict[str, object]:
         world.add_physics(part)
     if p.get("base_station_enabled", True):
         bs_params = dict(p.get("base_station") or {})
-        if "launch_at_s" in p:
-            bs_params.setdefault("launch_at_s", p["launch_at_s"])
+        launch = p.get("launch_at_s", (p.get("profile") or {}).get("launch_at_s"))
+        if launch is not None:
+            bs_params.setdefault("launch_at_s", float(launch))
         base = BaseStation(world, pod.can, p.get("schedule"), bs_params)
         world.add_physics(base)
         out["base_station"] = base

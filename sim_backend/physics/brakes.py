@@ -13,8 +13,9 @@ Pneumatics
     braking at ~0.9 g; without it (emergency) the full reservoir pressure gives ~1.2 g.
 
 Actuators
-    Pad travel follows pressure against a return spring: from ``released_mm`` at 0 bar to
-    ``contact_mm`` (pads touch the rail) at ``contact_pressure_pa``, then ``compression_mm`` more
+    Pad travel follows pressure against a preloaded return spring: the pistons stay at
+    ``released_mm`` up to ``preload_pressure_pa`` (0.3 bar), travel linearly to ``contact_mm``
+    (pads touch the rail) at ``contact_pressure_pa`` (1 bar), then ``compression_mm`` more
     up to ``reference_pressure_pa`` (pad and caliper compliance), moving at most
     ``travel_speed_mm_s``. The distance is what the optoNCDT sees (mm from its start of
     measuring range) and is written to ``world.pod.brake_target_mm[i]``; each actuator has a
@@ -45,6 +46,7 @@ DEFAULTS: dict[str, Any] = {
     "primary_supply_pa": None,
     "secondary_supply_pa": None,
     "nominal_pressure_pa": 6.25e5,
+    "preload_pressure_pa": 0.3e5,
     "contact_pressure_pa": 1.0e5,
     "reference_pressure_pa": 8.0e5,
     "released_mm": 40.0,
@@ -76,6 +78,7 @@ class PneumaticBrakes:
         self.secondary_supply_pa = p["secondary_supply_pa"]
         self.nominal_pressure_pa = float(p["nominal_pressure_pa"])
         self.p_contact = float(p["contact_pressure_pa"])
+        self.p_preload = min(float(p["preload_pressure_pa"]), self.p_contact)
         self.p_ref = float(p["reference_pressure_pa"])
         self.released_mm = float(p["released_mm"])
         self.contact_mm = float(p["contact_mm"])
@@ -166,10 +169,11 @@ class PneumaticBrakes:
 
     def travel_for(self, p_pa: float) -> float:
         """Static pad position (mm from the SMR, no offset) at chamber pressure ``p_pa``."""
-        if p_pa <= 0.0:
+        if p_pa <= self.p_preload:
             return self.released_mm
         if p_pa < self.p_contact:
-            return self.released_mm - (self.released_mm - self.contact_mm) * p_pa / self.p_contact
+            frac = (p_pa - self.p_preload) / (self.p_contact - self.p_preload)
+            return self.released_mm - (self.released_mm - self.contact_mm) * frac
         extra = (p_pa - self.p_contact) / (self.p_ref - self.p_contact)
         return self.contact_mm - self.compression_mm * min(extra, 1.5)
 

@@ -210,7 +210,7 @@ def test_ov_uv_encoding_round_trip(gain: int, off: int, ov: float, uv: float) ->
     assert abs(ov_trip_v(ov_trip_code(ov, gain, off), gain, off) - ov) <= 9 * lsb
     # UV: 01-UV_T-0000 rounds down by up to 15 LSB (plus 1 LSB truncation)
     got = uv_trip_v(uv_trip_code(uv, gain, off), gain, off)
-    assert uv - 16 * lsb <= got <= uv + 1e-9
+    assert uv - 16 * lsb <= got <= uv + 0.5e-6  # the request is taken to the nearest uV
 
 
 def test_current_protection_table_choice() -> None:
