@@ -214,3 +214,117 @@ def converge_time_s(t_s: np.ndarray, err: np.ndarray, tol: float = 0.02) -> np.n
         idx = np.nonzero(bad[:, j])[0]
         out[j] = 0.0 if idx.size == 0 else (np.inf if idx[-1] == len(t_s) - 1 else t_s[idx[-1] + 1])
     return out
+
+
+# ---------------------------------------------------------------------------- ICC
+
+
+@dataclass
+class IccRunResult:
+    latency_s: float | None  # injection -> first flag of the faulted cell (None: missed)
+    method: str | None
+    wrong_cells: int  # other cells flagged during the run
+    hours: float
+
+
+def _drive(
+    pack: BatteryPack,
+    det: IccDetector,
+    sens: Sensors,
+    prof: Profile,
+    on_step: object = None,
+    stop_after_flag_s: float | None = None,
+    fault: tuple[int, int, float] | None = None,
+) -> tuple[float | None, str | None, int, float]:
+    """Step the pack through ``prof``; sample the detector at its requested period.
+    ``fault = (step index, cell, r_short_ohm)``. Returns (latency, method, wrong cells,
+    simulated seconds)."""
+    dt = prof.dt_s
+    t_since = 0.0
+    t_inject: float | None = None
+    fault_cell = -1
+    latency: float | None = None
+    method: str | None = None
+    n = len(prof.current_a)
+    k = 0
+    t = 0.0
+    while k < n:
+        if fault is not None and k == fault[0]:
+            pack.inject_internal_short(fault[1], fault[2])
+            t_inject = t
+            fault_cell = fault[1]
+        i_a = float(prof.current_a[k])
+        # aggregate quiet stretches (constant current) when the detector samples slowly
+        m = 1
+        period = det.sample_period_s
+        while (
+            k + m < n
+            and prof.current_a[k + m] == i_a
+            and (t_since + (m + 1) * dt) < period - 1e-9
+            and (fault is None or k + m != fault[0])
+            and m < 20
+        ):
+            m += 1
+        pack.step(dt * m, i_a)
+        k += m
+        t += dt * m
+        t_since += dt * m
+        if t_since + 1e-9 < period:
+            continue
+        j = k - 1
+        det.update_context(float(prof.rpm[j]), float(prof.velocity_mps[j]), float(prof.accel_mps2[j]))
+        res = det.update(sens.voltages(pack.cell_voltages_v()), sens.current(i_a), t_since)
+        t_since = 0.0
+        if res.new_flags and t_inject is not None and latency is None:
+            for f in res.new_flags:
+                if f.cell == fault_cell:
+                    latency = t - t_inject
+                    method = f.method
+                    break
+        if latency is not None and stop_after_flag_s is not None:
+            if t - t_inject >= latency + stop_after_flag_s:  # type: ignore[operator]
+                break
+    wrong = len({f.cell for f in det._latched.values() if f.cell != fault_cell})
+    return latency, method, wrong, t
+
+
+def run_icc_fault(
+    seed: int,
+    r_short_ohm: float,
+    cfg: IccConfig,
+    warmup_s: float = 150.0,
+    observe_s: float = 30.0,
+    sensors: SensorModel | None = None,
+) -> IccRunResult:
+    """Inject an internal short on a random cell during a dynamic phase after warm-up."""
+    rng = np.random.default_rng([seed, 11])
+    pack = BatteryPack.hv(np.random.default_rng([seed, 12]), initial_soc=rng.uniform(0.5, 0.9))
+    sens = Sensors(pack.n_cells, np.random.default_rng([seed, 13]), sensors or SensorModel())
+    prof = pod_profile(np.random.default_rng([seed, 14]), warmup_s + 900.0, SIM_DT_S)
+    starts = [s for s in prof.run_starts if s * SIM_DT_S >= warmup_s]
+    k_inj = starts[0] + int(rng.uniform(0.0, 25.0) / SIM_DT_S)
+    cell = int(rng.integers(pack.n_cells))
+    end = min(len(prof.current_a), k_inj + int(observe_s / SIM_DT_S))
+    sub = Profile(
+        prof.dt_s,
+        prof.current_a[:end],
+        prof.accel_mps2[:end],
+        prof.velocity_mps[:end],
+        prof.rpm[:end],
+    )
+    det = IccDetector(pack.n_cells, cfg)
+    lat, method, wrong, t = _drive(pack, det, sens, sub, fault=(k_inj, cell, r_short_ohm))
+    return IccRunResult(lat, method, wrong, t / 3600.0)
+
+
+def run_icc_nominal(
+    seed: int, duration_s: float, cfg: IccConfig, sensors: SensorModel | None = None
+) -> IccRunResult:
+    """A healthy pack through runs and rests: every flag is a false alarm."""
+    rng = np.random.default_rng([seed, 21])
+    pack = BatteryPack.hv(np.random.default_rng([seed, 22]), initial_soc=rng.uniform(0.75, 0.95))
+    sens = Sensors(pack.n_cells, np.random.default_rng([seed, 23]), sensors or SensorModel())
+    prof = pod_profile(np.random.default_rng([seed, 24]), duration_s, SIM_DT_S, long_rest_prob=0.3)
+    det = IccDetector(pack.n_cells, cfg)
+    _, _, wrong, t = _drive(pack, det, sens, prof)
+    return IccRunResult(None, None, wrong, t / 3600.0)

@@ -17,7 +17,8 @@ energised to select the *reduced* (nominal) pressure, so losing it gives full br
 normally-closed valves. ``switch_active_high`` (default True) is the pressure switch polarity.
 
 ``initial_state`` ("released" default, or "applied") is what ``probe`` drives: the vehicle
-controller applies and releases through ``apply``/``release`` afterwards.
+controller applies and releases through ``apply``/``release`` afterwards. ``apply`` is
+additive (the emergency protocol's "apply the secondary path too" keeps the primary applied).
 
 ``poll(t_ns)`` returns a ``BrakeValveSample`` every call (a GPIO read has no conversion time;
 ``default_rate_hz`` = 100 Hz is the vehicle controller's tick, and well inside the valve and
@@ -33,8 +34,10 @@ What probe checks: an output has no identity, so it is a plausibility check: the
 least the three lines, and every output reads back the level just driven (an output shorted to
 a rail, or a line another consumer holds, does not). A mismatch is a ``DriverError``.
 ``check_config`` re-reads the outputs: a line that lost its level (a GPIO controller reset) is
-a counted reset and is driven again. A stuck pressure switch is only visible as ``disagree``
-(the switch does not follow a command); at rest it is indistinguishable from a healthy one.
+a counted reset and is driven again. A GPIO read has no bus transaction that can fail (no
+NACK, no CRC), so the only counted errors are failed re-configurations. A stuck pressure
+switch is only visible as ``disagree`` (the switch does not follow a command); at rest it is
+indistinguishable from a healthy one.
 """
 
 from __future__ import annotations
@@ -85,15 +88,26 @@ class BrakeValve(Driver):
         self.disagree = False
 
     # ------------------------------------------------------------------ commands
-    def apply(self, path: str = "both", level: str = "emergency", t_ns: int | None = None
-              ) -> None:
-        """Apply the brakes on ``path`` ("primary" | "secondary" | "both"). ``level``
-        "nominal" selects the service-pressure regulator when the board wired one."""
+    def apply(self, path: str = "both", level: str = "emergency", t_ns: int | None = None,
+              exclusive: bool = False) -> None:
+        """Apply the brakes on ``path`` ("primary" | "secondary" | "both").
+
+        Additive by default: a path already applied stays applied (applying the secondary
+        path after the primary one gives "both" -- more braking never releases any);
+        ``exclusive=True`` applies exactly ``path``. ``level`` "nominal" selects the
+        service-pressure regulator when the board wired one (any "emergency" apply clears it).
+        """
         if path not in PATHS:
             raise ValueError(f"{self.name}: unknown brake path {path!r}")
         if level not in ("emergency", "nominal"):
             raise ValueError(f"{self.name}: unknown brake level {level!r}")
-        self._command(path, level == "nominal", t_ns)
+        prim = path in ("primary", "both")
+        sec = path in ("secondary", "both")
+        if not exclusive:
+            prim = prim or self.command in ("primary", "both")
+            sec = sec or self.command in ("secondary", "both")
+        command = "both" if prim and sec else "primary" if prim else "secondary"
+        self._command(command, level == "nominal", t_ns)
 
     def release(self, t_ns: int | None = None) -> None:
         self._command("release", False, t_ns)

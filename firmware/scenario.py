@@ -50,7 +50,7 @@ class ProfileCfg(Strict):
     launch_at_s: float = Field(2.0, ge=0)
     accel_mps2: float = Field(4.0, gt=0, le=30)
     top_speed_mps: float = Field(25.0, gt=0, le=200)
-    brake_decel_mps2: float = Field(7.0, gt=0, le=30)
+    brake_decel_mps2: float = Field(8.0, gt=0, le=30)
     #: the planned stop point is this far before the track end
     stop_margin_m: float = Field(100.0, ge=0)
 

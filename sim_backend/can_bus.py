@@ -119,9 +119,18 @@ class SimCanNetwork:
                 self.log.append(delivered)
             for fn in self.on_frame:
                 fn(delivered, winner.sender.node_name)
+            aid = m.arbitration_id
             for n in self.nodes:
-                if n is not winner.sender and not n.bus_off:
-                    n.rx_queue.append(delivered)
+                if n is winner.sender or n.bus_off:
+                    continue
+                accept = n.accept_ids
+                if accept is not None and (aid not in accept or m.is_extended_id):
+                    n.filtered += 1  # hardware acceptance filter: never reaches the FIFO
+                    continue
+                if len(n.rx_queue) >= n.rx_capacity:
+                    n.rx_overflow += 1
+                    continue
+                n.rx_queue.append(delivered)
         self.now_ns = t_ns
 
 
@@ -151,9 +160,20 @@ class SimCanBus(can.BusABC):
         self.babbling = False
         self.rx_overflow = 0
         self.rx_capacity = 4096
+        #: standard IDs the acceptance filter passes (None: everything), set from set_filters
+        self.accept_ids: frozenset[int] | None = None
+        self.filtered = 0
         network.attach(self)
         super().__init__(channel=network.name, **kwargs)  # type: ignore[arg-type]
         self.channel_info = f"sim:{network.name}:{node_name}"
+
+    def _apply_filters(self, filters) -> None:  # type: ignore[no-untyped-def]
+        """Exact-ID filters (mask 0x7FF, standard) become a hardware acceptance list, as
+        the DCAN/M_CAN message RAM would hold; anything else stays a software filter."""
+        self.accept_ids = None
+        if filters and all(f.get("can_mask") == 0x7FF and not f.get("extended", False)
+                           for f in filters):
+            self.accept_ids = frozenset(int(f["can_id"]) for f in filters)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if self.bus_off:

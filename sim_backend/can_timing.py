@@ -67,10 +67,9 @@ def stuffed_count(bits: list[int] | str) -> int:
     return stuff
 
 
-@lru_cache(maxsize=65536)
-def frame_bits(arbitration_id: int, is_extended: bool, data: bytes, is_remote: bool = False) -> int:
-    """Bits on the wire for one classic data/remote frame, intermission included."""
-    dlc = len(data)
+@lru_cache(maxsize=8192)
+def _header(arbitration_id: int, is_extended: bool, dlc: int, is_remote: bool) -> tuple[str, int]:
+    """Header bit string and the CRC register after it (cached: one per message type)."""
     rtr = "1" if is_remote else "0"
     if is_extended:
         base = (arbitration_id >> 18) & 0x7FF
@@ -78,9 +77,19 @@ def frame_bits(arbitration_id: int, is_extended: bool, data: bytes, is_remote: b
         head = f"0{base:011b}11{ext:018b}{rtr}00{dlc:04b}"
     else:
         head = f"0{arbitration_id & 0x7FF:011b}{rtr}00{dlc:04b}"
+    return head, crc15(head)
+
+
+_BYTE_BITS = [f"{b:08b}" for b in range(256)]
+
+
+@lru_cache(maxsize=65536)
+def frame_bits(arbitration_id: int, is_extended: bool, data: bytes, is_remote: bool = False) -> int:
+    """Bits on the wire for one classic data/remote frame, intermission included."""
+    head, head_crc = _header(arbitration_id, is_extended, len(data), is_remote)
     body = b"" if is_remote else bytes(data)
-    crc = _crc15_bytes(crc15(head), body)
-    stuffed_part = head + "".join(f"{b:08b}" for b in body) + f"{crc:015b}"
+    crc = _crc15_bytes(head_crc, body)
+    stuffed_part = head + "".join([_BYTE_BITS[b] for b in body]) + f"{crc:015b}"
     return len(stuffed_part) + stuffed_count(stuffed_part) + TAIL_BITS
 
 

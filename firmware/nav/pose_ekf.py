@@ -7,31 +7,45 @@ State (index: meaning, unit):
     2 a   acceleration, m/s^2
     3 b1  IMU1 bias, m/s^2
     4 b2  IMU2 bias, m/s^2
-    5 s   encoder scale error (the encoder wheel's radius error), encoder position = (1 + s) x
+    5 s   encoder-wheel scale error: encoder position = (1 + s) x
+    6 t   tach-wheel scale error: tach reads (1 + t) v / R
 
-Process model: constant acceleration over a step, a driven by white jerk (``continuous``: PSD
+Process model: constant acceleration over a step with a driven by white jerk (``continuous``: PSD
 ``accel_rw_sigma**2``; ``piecewise``: an increment of variance ``accel_rw_sigma**2 dt`` at the
-start of the step, which matches piecewise-constant truth), biases and s are random walks.
+start of the step, which matches a piecewise-constant truth); biases and scales are random walks.
+On ticks without any IMU the jerk PSD is ``accel_rw_sigma_no_imu**2``: nothing then observes the
+acceleration directly, so the model itself must cover brake onsets and thrust cut-offs.
 
-Measurements (each a scalar update, processed in this order):
+Measurements (scalar updates, in this order each tick):
 
-    plan     z = a                         (``plan_mode``: always / only without IMU / off)
-    imu1     z = a + b1                    R = sigma1^2 + lsb^2/12
-    imu2     z = a + b2
-    tach     z = omega = v / R_wheel       R = (frac * omega)^2 + abs^2; (omega_min / 2)^2 at 0
-    encoder  z = (counts + 1/2) 2 pi R / N = (1 + s) x     (EKF: H = [1 + s, 0, 0, 0, 0, x])
+    plan     z = a                      (``plan_mode``: always / only without IMU / off),
+             R = sigma_plan^2 max(1, plan_corr_s / dt): the plan error is time-correlated
+    IMUs     z_i = a + b_i, R_i = sigma_i^2 + lsb^2/12.  Both in gate: their inverse-variance
+             combination (every tick) and their difference b1 - b2 (every ``imu_diff_decimation``
+             ticks); the two are uncorrelated, so this equals the sequential update of z1, z2.
+    encoder  z = (counts + 1/2) 2 pi R / N = (1 + s) x
+    tach     z = omega = (1 + t) v / R, R = (frac omega)^2 + abs^2, or (omega_min / 2)^2 at 0
     strip j  z = s_j = x(t_edge) = x - v tau - a tau^2 / 2, tau = t - t_edge
+
+The encoder and tach models are bilinear; the updates include the exact second-order terms for a
+Gaussian prior (mean + P_xs, variance + P_xx P_ss + P_xs^2).  Without them the filter becomes
+inconsistent: the encoder resolves 0.15 mm while x itself is uncertain by s x (decimetres).
 
 Robustness:
 
 * chi-square gating of every update (``gate_chi2``, 1 dof; 9 = 3 sigma);
 * manoeuvres: when the acceleration sources (IMUs, plan) agree with each other but all disagree
-  with the prediction, the acceleration covariance is inflated instead of rejecting them (a single
-  acceleration source must disagree ``maneuver_confirm_steps`` ticks in a row);
-* wheel slip: an EWMA of the tachometer's normalised innovation (and runs of gated samples) marks
-  the tach as slipping; it is not used until it has agreed again for ``slip_clear_steps`` ticks;
-* dropouts: any sensor may be ``None``; the filter runs on what is left and reports the sources it
-  used in ``active_sources``;
+  with the prediction, the acceleration covariance is inflated (as a jump at an unknown time
+  inside the step) instead of rejecting them; a single source must disagree
+  ``maneuver_confirm_steps`` ticks in a row;
+* wheel slip: when the EWMA of the tachometer innovation exceeds ``slip_enter`` of its standard
+  deviation, or ``slip_reject_run`` samples in a row are gated, the tach is marked as slipping;
+  it is not used until it has agreed again for ``slip_clear_steps`` ticks;
+* dropouts: any sensor may be ``None``; the filter runs on what is left and reports in
+  ``active_sources`` the sources that are present and healthy (not persistently gated, tach not
+  slipping).  With ``tach_fusion="backup"`` the tach is fused only once the encoder has not been
+  fused for ``tach_backup_after`` ticks (while the encoder works the tach carries < 0.1 % of its
+  information) but it is checked every tick;
 * strips: an edge is associated with the nearest strip index j not yet seen only if
   |x_pred - s_j| < k sqrt(var) and < ``strip_window_m``; each index is used once and indices only
   increase, so a strip may be missed but is never counted twice or invented;
@@ -39,11 +53,14 @@ Robustness:
   sources have ``innovation_max_gated`` of their last ``innovation_window`` samples gated;
   ``"no_position_source"`` when neither an accepted encoder sample nor a strip has fixed the
   position for ``position_source_timeout_s`` of moving time (|v| > ``still_speed_mps``).
+  The flag follows the condition (it is not latched here; the safety chain latches).
 
-The production path keeps the 21 distinct covariance entries in local floats and writes every
-update out by hand (no numpy), which is what makes it several times cheaper than a numpy/filterpy
-filter of the same size.  With ``gate_chi2=None``, no manoeuvre or slip logic and
-``encoder_scale_sigma=0`` it is exactly a linear Kalman filter (checked against filterpy).
+The production path keeps the 28 distinct covariance entries in local floats and writes every
+update out (no numpy), which is what makes it several times cheaper than a numpy/filterpy filter
+of the same size.  Until the tach is first fused, the tach scale t is exactly uncorrelated with
+the other states (no update or prediction couples it), so its row is skipped; this is exact.
+With ``gate_chi2=None``, no manoeuvre or slip logic and both scale priors 0 it is exactly a linear
+Kalman filter (tests check it against filterpy).
 """
 
 from __future__ import annotations
@@ -61,8 +78,8 @@ from firmware.nav.types import (
     PoseEstimatorConfig,
 )
 
-N_STATES = 6
-STATE_NAMES = ("x", "v", "a", "b1", "b2", "s")
+N_STATES = 7
+STATE_NAMES = ("x", "v", "a", "b1", "b2", "s", "t")
 
 _BIT = {name: 1 << i for i, name in enumerate(ALL_SOURCES)}
 _SOURCE_SETS = tuple(
@@ -71,7 +88,7 @@ _SOURCE_SETS = tuple(
 _B_PLAN, _B_IMU1, _B_IMU2 = _BIT["plan"], _BIT["imu1"], _BIT["imu2"]
 _B_TACH, _B_ENC, _B_STRIPS = _BIT["tach"], _BIT["encoder"], _BIT["strips"]
 
-# measurement kinds (also the index of their innovation window)
+# measurement kinds: index into ``PoseEstimator.gated`` and the innovation windows
 K_PLAN, K_IMU1, K_IMU2, K_TACH, K_ENC = 0, 1, 2, 3, 4
 
 # flat upper-triangle index of P[i][j]
@@ -82,10 +99,12 @@ for _i in range(N_STATES):
         _UT[_i][_j] = _UT[_j][_i] = _k
         _k += 1
 del _k, _i, _j
+_I_XX = _UT[0][0]
+_I_VV = _UT[1][1]
 
 
 class PoseEstimator:
-    """Gated joint Kalman filter over [x, v, a, b1, b2, s] (see module doc)."""
+    """Gated joint Kalman filter over [x, v, a, b1, b2, s, t] (see module doc)."""
 
     def __init__(self, config: PoseEstimatorConfig | None = None) -> None:
         cfg = config if config is not None else PoseEstimatorConfig()
@@ -98,7 +117,12 @@ class PoseEstimator:
         q_lsb = cfg.imu_lsb_mps2**2 / 12.0
         self._r_imu1 = cfg.imu_sigma_mps2[0] ** 2 + q_lsb
         self._r_imu2 = cfg.imu_sigma_mps2[1] ** 2 + q_lsb
+        self._r_w = 1.0 / (1.0 / self._r_imu1 + 1.0 / self._r_imu2)
+        self._w1 = self._r_w / self._r_imu1
+        self._w2 = self._r_w / self._r_imu2
+        self._decim = cfg.imu_diff_decimation
         self._r_plan = cfg.plan_sigma_mps2**2
+        self._plan_corr = cfg.plan_corr_s
         self._tach_frac2 = cfg.tach_sigma_frac**2
         self._tach_abs2 = cfg.tach_sigma_abs_radps**2
         self._tach_zero2 = (0.5 * cfg.tach_min_omega_radps) ** 2
@@ -106,9 +130,10 @@ class PoseEstimator:
         self._tach_always = cfg.tach_fusion == "always"
         self._gate = math.inf if cfg.gate_chi2 is None else float(cfg.gate_chi2)
         self._qj = cfg.accel_rw_sigma**2
+        self._qj_no_imu = max(cfg.accel_rw_sigma, cfg.accel_rw_sigma_no_imu) ** 2
         self._qb = cfg.imu_bias_rw**2
-        self._scale_on = cfg.encoder_scale_sigma > 0.0
-        self._qs = cfg.encoder_scale_rw**2 if self._scale_on else 0.0
+        self._qs = cfg.encoder_scale_rw**2 if cfg.encoder_scale_sigma > 0.0 else 0.0
+        self._qt = cfg.tach_scale_rw**2 if cfg.tach_scale_sigma > 0.0 else 0.0
         self._piecewise = cfg.accel_noise_model == "piecewise"
         self._first_strip = (
             cfg.first_strip_m if cfg.first_strip_m is not None else cfg.strip_spacing_m
@@ -122,30 +147,49 @@ class PoseEstimator:
         self._strip_active_m = 2.5 * cfg.strip_spacing_m
         self._mask = (1 << cfg.innovation_window) - 1
         self._max_gated = cfg.innovation_max_gated
+        # constants of the hot path, unpacked once per tick
+        self._k = (
+            self._gate, self._r_imu1, self._r_imu2, self._r_plan, self._plan_corr,
+            cfg.plan_mode == "always", cfg.plan_mode == "fallback", cfg.maneuver_detection,
+            self._mask, self._max_gated, self._w1, self._w2, self._r_w, self._decim,
+            self._enc_half, self._m_per_count, self._r_enc, self._inv_r, self._tach_min,
+            self._tach_zero2, self._tach_frac2, self._tach_abs2, cfg.slip_detection,
+            1.0 - cfg.slip_ewma_alpha, cfg.slip_ewma_alpha, cfg.slip_enter**2, cfg.slip_exit**2,
+            cfg.slip_clear_steps, cfg.slip_reject_run, self._tach_always,
+            cfg.tach_backup_after, self._strip_window, self._strip_active_m,
+            cfg.still_speed_mps, cfg.position_source_timeout_s, cfg.divergence_min_sources,
+        )
         self._q_cache: tuple[float, tuple[float, ...]] = (-1.0, ())
+        self._q_cache_no_imu: tuple[float, tuple[float, ...]] = (-1.0, ())
+        self._r_plan_tick = self._r_plan
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self) -> None:
-        """Return to the initial state (pod at ``x0_m`` with ``v0_mps``, biases and s zero)."""
+        """Return to the initial state (pod at ``x0_m`` with ``v0_mps``; biases, scales zero)."""
         cfg = self.config
-        self._x = [cfg.x0_m, cfg.v0_mps, cfg.a0_mps2, 0.0, 0.0, 0.0]
+        self._x = [cfg.x0_m, cfg.v0_mps, cfg.a0_mps2, 0.0, 0.0, 0.0, 0.0]
         diag = (
             cfg.x0_sigma_m**2,
             cfg.v0_sigma_mps**2,
             cfg.a0_sigma_mps2**2,
             cfg.imu_bias_sigma_mps2**2,
             cfg.imu_bias_sigma_mps2**2,
-            cfg.encoder_scale_sigma**2 if self._scale_on else 0.0,
+            cfg.encoder_scale_sigma**2,
+            cfg.tach_scale_sigma**2,
         )
-        p = [0.0] * 21
+        p = [0.0] * (N_STATES * (N_STATES + 1) // 2)
         for i in range(N_STATES):
             p[_UT[i][i]] = diag[i]
         self._p = p
         self._t_ns: int | None = None
         self._win = [0, 0, 0, 0, 0]
+        self._dsum = 0.0
+        self._enc_gap = 0
+        self._dn = 0
         self._acc_run = 0
         self._slipping = False
+        self._t_coupled = False
         self._slip_ewma = 0.0
         self._slip_rej_run = 0
         self._slip_ok_run = 0
@@ -157,12 +201,13 @@ class PoseEstimator:
         self.strip_log: list[tuple[int, int]] = []  # (edge t_ns, strip index) associated
         self.rejected_strip_edges = 0
         self.maneuvers = 0
-        self.gated = [0, 0, 0, 0, 0]  # gated-sample count per measurement kind
+        self.slip_events = 0
+        self.gated = [0, 0, 0, 0, 0]  # gated-sample count per measurement kind (K_*)
 
     # ------------------------------------------------------------------ helpers
     def tach_variance(self, omega_radps: float) -> float:
         """Measurement variance (rad/s)^2 the filter assigns to a tach reading."""
-        if abs(omega_radps) < self._tach_min:
+        if -self._tach_min < omega_radps < self._tach_min:
             return self._tach_zero2
         return self._tach_frac2 * omega_radps * omega_radps + self._tach_abs2
 
@@ -170,11 +215,18 @@ class PoseEstimator:
         """Encoder position (m) the filter uses for a reading of ``counts``."""
         return (counts + self._enc_half) * self._m_per_count
 
-    def _process_noise(self, dt: float) -> tuple[float, ...]:
-        cached_dt, q = self._q_cache
-        if cached_dt == dt:
-            return q
-        qj = self._qj
+    @property
+    def imu_variances(self) -> tuple[float, float]:
+        """Measurement variances (m/s^2)^2 of IMU1 and IMU2."""
+        return self._r_imu1, self._r_imu2
+
+    @property
+    def encoder_variance(self) -> float:
+        """Measurement variance (m^2) of an encoder position."""
+        return self._r_enc
+
+    def _process_noise(self, dt: float, no_imu: bool = False) -> tuple[float, ...]:
+        qj = self._qj_no_imu if no_imu else self._qj
         if self._piecewise:
             h = 0.5 * dt * dt
             qd = qj * dt
@@ -184,29 +236,40 @@ class PoseEstimator:
             dt3 = dt2 * dt
             q = (qj * dt3 * dt2 / 20.0, qj * dt2 * dt2 / 8.0, qj * dt3 / 6.0,
                  qj * dt3 / 3.0, qj * dt2 / 2.0, qj * dt)
-        q = (*q, self._qb * dt, self._qs * dt)
-        self._q_cache = (dt, q)
+        q = (*q, self._qb * dt, self._qs * dt, self._qt * dt)
+        if no_imu:
+            self._q_cache_no_imu = (dt, q)
+        else:
+            self._q_cache = (dt, q)
         return q
 
     # ------------------------------------------------------------------ step
-    def step(self, inputs: NavInputs) -> PoseEstimate:  # noqa: C901 - one hot loop, on purpose
+    def step(self, inputs: NavInputs) -> PoseEstimate:  # noqa: C901 - one hot path, on purpose
         """Predict to ``inputs.t_ns``, fuse every available measurement, return the pose."""
         t_ns = inputs.t_ns
         dt = 0.0 if self._t_ns is None else (t_ns - self._t_ns) * 1e-9
         if dt < 0.0:
             dt = 0.0
         self._t_ns = t_ns
-        gate = self._gate
-        x0, x1, x2, x3, x4, x5 = self._x
-        (p00, p01, p02, p03, p04, p05, p11, p12, p13, p14, p15,
-         p22, p23, p24, p25, p33, p34, p35, p44, p45, p55) = self._p
-
-        # ---------------- predict
+        (gate, r1, r2, rp, plan_corr, plan_always, plan_fallback, man_on, mask, max_g, w1, w2, rw,
+         decim, enc_half, m_per_count, r_enc, inv_r, tach_min, tach_zero2, tach_frac2, tach_abs2,
+         slip_on, slip_keep, slip_alpha, slip_enter2, slip_exit2, slip_clear, slip_run,
+         tach_always, tach_backup_after, strip_window, strip_active_m, still, timeout,
+         min_src) = self._k
+        z1, z2 = inputs.imu_accel_mps2
+        no_imu = z1 is None and z2 is None
+        t_on = self._t_coupled  # False while the tach scale is uncorrelated with the rest
+        x0, x1, x2, x3, x4, x5, x6 = self._x
+        (
+            p00, p01, p02, p03, p04, p05, p06, p11, p12, p13, p14, p15, p16, p22, p23, p24, p25,
+            p26, p33, p34, p35, p36, p44, p45, p46, p55, p56, p66
+        ) = self._p
+        # ---------------- predict (a larger jerk noise when no IMU observes the acceleration)
         if dt > 0.0:
             h = 0.5 * dt * dt
-            qc = self._q_cache
-            q00, q01, q02, q11, q12, q22, qb, qs = (
-                qc[1] if qc[0] == dt else self._process_noise(dt)
+            qc = self._q_cache_no_imu if no_imu else self._q_cache
+            q00, q01, q02, q11, q12, q22, qb, qs, qt = (
+                qc[1] if qc[0] == dt else self._process_noise(dt, no_imu)
             )
             x0 += dt * x1 + h * x2
             x1 += dt * x2
@@ -228,48 +291,69 @@ class PoseEstimator:
             p33 += qb
             p44 += qb
             p55 += qs
-
-        # ---------------- acceleration sources and manoeuvre check
-        cfg = self.config
-        z1, z2 = inputs.imu_accel_mps2
-        r1 = self._r_imu1
-        r2 = self._r_imu2
-        rp = self._r_plan
+            p66 += qt
+            if t_on:
+                p06 += dt * p16 + h * p26
+                p16 += dt * p26
+        # ---------------- acceleration sources: IMU innovations against the prior
         zp = inputs.planned_accel_mps2
-        mode = cfg.plan_mode
-        use_plan = mode == "always" or (mode == "fallback" and z1 is None and z2 is None)
-        if cfg.maneuver_detection and dt > 0.0:
-            # cheap pre-check: is any acceleration source outside its gate against the prior?
+        use_plan = plan_always or (plan_fallback and no_imu)
+        if use_plan:
+            if dt > 0.0 and plan_corr > dt:
+                rp *= plan_corr / dt
+            self._r_plan_tick = rp
+        has1 = z1 is not None
+        has2 = z2 is not None
+        if has1:
+            nu1 = z1 - x2 - x3
+            out1 = nu1 * nu1 > gate * (p22 + 2.0 * p23 + p33 + r1)
+        else:
+            nu1 = 0.0
+            out1 = True
+        if has2:
+            nu2 = z2 - x2 - x4
+            out2 = nu2 * nu2 > gate * (p22 + 2.0 * p24 + p44 + r2)
+        else:
+            nu2 = 0.0
+            out2 = True
+        # manoeuvre: sources agree with each other but not with the prediction
+        if man_on and dt > 0.0:
             nup = zp - x2 if use_plan else 0.0
-            nu1 = z1 - x2 - x3 if z1 is not None else 0.0
-            nu2 = z2 - x2 - x4 if z2 is not None else 0.0
             if (
-                (use_plan and nup * nup > gate * (p22 + rp))
-                or (z1 is not None and nu1 * nu1 > gate * (p22 + 2.0 * p23 + p33 + r1))
-                or (z2 is not None and nu2 * nu2 > gate * (p22 + 2.0 * p24 + p44 + r2))
+                (has1 and out1)
+                or (has2 and out2)
+                or (use_plan and nup * nup > gate * (p22 + rp))
             ):
-                qm = self._maneuver(
-                    use_plan, z1 is not None, z2 is not None, nup, nu1, nu2,
-                    p22, p33, p34, p44,
-                )
+                qm = self._maneuver(use_plan, has1, has2, nup, nu1, nu2, p22, p33, p34, p44)
                 if qm > 0.0:
-                    # a jump of variance qm at an unknown (uniform) time inside the last step:
-                    # E[tau] = dt/2, E[tau^2] = dt^2/3 ... (the continuous white-jerk shape)
+                    # an acceleration jump of variance qm inside the last step, shaped like the
+                    # process noise: at the step start (piecewise model), or at an unknown uniform
+                    # time tau (continuous model: E[tau] = dt/2, E[tau^2] = dt^2/3, ...)
                     dt2 = dt * dt
-                    p00 += dt2 * dt2 / 20.0 * qm
-                    p01 += dt2 * dt / 8.0 * qm
-                    p02 += dt2 / 6.0 * qm
-                    p11 += dt2 / 3.0 * qm
-                    p12 += 0.5 * dt * qm
+                    if self._piecewise:
+                        h = 0.5 * dt2
+                        p00 += h * h * qm
+                        p01 += h * dt * qm
+                        p02 += h * qm
+                        p11 += dt2 * qm
+                        p12 += dt * qm
+                    else:
+                        p00 += dt2 * dt2 / 20.0 * qm
+                        p01 += dt2 * dt / 8.0 * qm
+                        p02 += dt2 / 6.0 * qm
+                        p11 += dt2 / 3.0 * qm
+                        p12 += 0.5 * dt * qm
                     p22 += qm
+                    if has1:
+                        out1 = nu1 * nu1 > gate * (p22 + 2.0 * p23 + p33 + r1)
+                    if has2:
+                        out2 = nu2 * nu2 > gate * (p22 + 2.0 * p24 + p44 + r2)
             else:
                 self._acc_run = 0
 
-        # ---------------- measurements, fixed order: plan, imu1, imu2, encoder, tach
+        # ---------------- measurements, fixed order: plan, IMUs, encoder, tach
         win0, win1, win2, win3, win4 = self._win
         gated = self.gated
-        mask = self._mask
-        max_g = self._max_gated
         bits = 0
         reporting = 0
         persistent = 0
@@ -281,6 +365,8 @@ class PoseEstimator:
             g3 = p23
             g4 = p24
             g5 = p25
+            if t_on:
+                g6 = p26
             s = g2 + rp
             y = zp - x2
             out = y * y > gate * s
@@ -331,16 +417,29 @@ class PoseEstimator:
                 p44 -= k4 * g4
                 p45 -= k4 * g5
                 p55 -= k5 * g5
-        if z1 is not None:
-            g0 = p02 + p03
-            g1 = p12 + p13
-            g2 = p22 + p23
-            g3 = p23 + p33
-            g4 = p24 + p34
-            g5 = p25 + p35
-            s = g2 + g3 + r1
-            y = z1 - x2 - x3
-            out = y * y > gate * s
+                if t_on:
+                    x6 += g6 * ky
+                    k6 = g6 * inv
+                    p06 -= k0 * g6
+                    p16 -= k1 * g6
+                    p26 -= k2 * g6
+                    p36 -= k3 * g6
+                    p46 -= k4 * g6
+                    p56 -= k5 * g6
+                    p66 -= k6 * g6
+            # the IMU innovations moved with the plan update
+            if has1:
+                nu1 = z1 - x2 - x3
+                out1 = nu1 * nu1 > gate * (p22 + 2.0 * p23 + p33 + r1)
+            if has2:
+                nu2 = z2 - x2 - x4
+                out2 = nu2 * nu2 > gate * (p22 + 2.0 * p24 + p44 + r2)
+        # IMUs: each gated against the current state; if both pass, fuse their inverse-variance
+        # combination every tick and their difference (which only sees b1 - b2) every
+        # ``imu_diff_decimation`` ticks; the two are uncorrelated, so with decimation 1 this is
+        # exactly the sequential update of z1 and z2.
+        if has1:
+            out = out1
             reporting += 1
             if out or win1:
                 win1 = ((win1 << 1) | out) & mask
@@ -352,52 +451,8 @@ class PoseEstimator:
                 bits |= _B_IMU1
             if out:
                 gated[1] += 1
-            else:
-                inv = 1.0 / s
-                ky = y * inv
-                x0 += g0 * ky
-                x1 += g1 * ky
-                x2 += g2 * ky
-                x3 += g3 * ky
-                x4 += g4 * ky
-                x5 += g5 * ky
-                k0 = g0 * inv
-                k1 = g1 * inv
-                k2 = g2 * inv
-                k3 = g3 * inv
-                k4 = g4 * inv
-                k5 = g5 * inv
-                p00 -= k0 * g0
-                p01 -= k0 * g1
-                p02 -= k0 * g2
-                p03 -= k0 * g3
-                p04 -= k0 * g4
-                p05 -= k0 * g5
-                p11 -= k1 * g1
-                p12 -= k1 * g2
-                p13 -= k1 * g3
-                p14 -= k1 * g4
-                p15 -= k1 * g5
-                p22 -= k2 * g2
-                p23 -= k2 * g3
-                p24 -= k2 * g4
-                p25 -= k2 * g5
-                p33 -= k3 * g3
-                p34 -= k3 * g4
-                p35 -= k3 * g5
-                p44 -= k4 * g4
-                p45 -= k4 * g5
-                p55 -= k5 * g5
-        if z2 is not None:
-            g0 = p02 + p04
-            g1 = p12 + p14
-            g2 = p22 + p24
-            g3 = p23 + p34
-            g4 = p24 + p44
-            g5 = p25 + p45
-            s = g2 + g4 + r2
-            y = z2 - x2 - x4
-            out = y * y > gate * s
+        if has2:
+            out = out2
             reporting += 1
             if out or win2:
                 win2 = ((win2 << 1) | out) & mask
@@ -409,7 +464,75 @@ class PoseEstimator:
                 bits |= _B_IMU2
             if out:
                 gated[2] += 1
-            else:
+        if not (out1 or out2):
+            g0 = p02 + w1 * p03 + w2 * p04
+            g1 = p12 + w1 * p13 + w2 * p14
+            g2 = p22 + w1 * p23 + w2 * p24
+            g3 = p23 + w1 * p33 + w2 * p34
+            g4 = p24 + w1 * p34 + w2 * p44
+            g5 = p25 + w1 * p35 + w2 * p45
+            if t_on:
+                g6 = p26 + w1 * p36 + w2 * p46
+            s = g2 + w1 * g3 + w2 * g4 + rw
+            y = w1 * z1 + w2 * z2 - x2 - w1 * x3 - w2 * x4
+            inv = 1.0 / s
+            ky = y * inv
+            x0 += g0 * ky
+            x1 += g1 * ky
+            x2 += g2 * ky
+            x3 += g3 * ky
+            x4 += g4 * ky
+            x5 += g5 * ky
+            k0 = g0 * inv
+            k1 = g1 * inv
+            k2 = g2 * inv
+            k3 = g3 * inv
+            k4 = g4 * inv
+            k5 = g5 * inv
+            p00 -= k0 * g0
+            p01 -= k0 * g1
+            p02 -= k0 * g2
+            p03 -= k0 * g3
+            p04 -= k0 * g4
+            p05 -= k0 * g5
+            p11 -= k1 * g1
+            p12 -= k1 * g2
+            p13 -= k1 * g3
+            p14 -= k1 * g4
+            p15 -= k1 * g5
+            p22 -= k2 * g2
+            p23 -= k2 * g3
+            p24 -= k2 * g4
+            p25 -= k2 * g5
+            p33 -= k3 * g3
+            p34 -= k3 * g4
+            p35 -= k3 * g5
+            p44 -= k4 * g4
+            p45 -= k4 * g5
+            p55 -= k5 * g5
+            if t_on:
+                x6 += g6 * ky
+                k6 = g6 * inv
+                p06 -= k0 * g6
+                p16 -= k1 * g6
+                p26 -= k2 * g6
+                p36 -= k3 * g6
+                p46 -= k4 * g6
+                p56 -= k5 * g6
+                p66 -= k6 * g6
+            dsum = self._dsum + z1 - z2
+            dn = self._dn + 1
+            if dn >= decim:
+                g0 = p03 - p04
+                g1 = p13 - p14
+                g2 = p23 - p24
+                g3 = p33 - p34
+                g4 = p34 - p44
+                g5 = p35 - p45
+                if t_on:
+                    g6 = p36 - p46
+                s = g3 - g4 + (r1 + r2) / dn
+                y = dsum / dn - x3 + x4
                 inv = 1.0 / s
                 ky = y * inv
                 x0 += g0 * ky
@@ -445,8 +568,135 @@ class PoseEstimator:
                 p44 -= k4 * g4
                 p45 -= k4 * g5
                 p55 -= k5 * g5
+                if t_on:
+                    x6 += g6 * ky
+                    k6 = g6 * inv
+                    p06 -= k0 * g6
+                    p16 -= k1 * g6
+                    p26 -= k2 * g6
+                    p36 -= k3 * g6
+                    p46 -= k4 * g6
+                    p56 -= k5 * g6
+                    p66 -= k6 * g6
+                dsum = 0.0
+                dn = 0
+            self._dsum = dsum
+            self._dn = dn
+        elif not out1:
+            g0 = p02 + p03
+            g1 = p12 + p13
+            g2 = p22 + p23
+            g3 = p23 + p33
+            g4 = p24 + p34
+            g5 = p25 + p35
+            if t_on:
+                g6 = p26 + p36
+            s = g2 + g3 + r1
+            y = nu1
+            inv = 1.0 / s
+            ky = y * inv
+            x0 += g0 * ky
+            x1 += g1 * ky
+            x2 += g2 * ky
+            x3 += g3 * ky
+            x4 += g4 * ky
+            x5 += g5 * ky
+            k0 = g0 * inv
+            k1 = g1 * inv
+            k2 = g2 * inv
+            k3 = g3 * inv
+            k4 = g4 * inv
+            k5 = g5 * inv
+            p00 -= k0 * g0
+            p01 -= k0 * g1
+            p02 -= k0 * g2
+            p03 -= k0 * g3
+            p04 -= k0 * g4
+            p05 -= k0 * g5
+            p11 -= k1 * g1
+            p12 -= k1 * g2
+            p13 -= k1 * g3
+            p14 -= k1 * g4
+            p15 -= k1 * g5
+            p22 -= k2 * g2
+            p23 -= k2 * g3
+            p24 -= k2 * g4
+            p25 -= k2 * g5
+            p33 -= k3 * g3
+            p34 -= k3 * g4
+            p35 -= k3 * g5
+            p44 -= k4 * g4
+            p45 -= k4 * g5
+            p55 -= k5 * g5
+            if t_on:
+                x6 += g6 * ky
+                k6 = g6 * inv
+                p06 -= k0 * g6
+                p16 -= k1 * g6
+                p26 -= k2 * g6
+                p36 -= k3 * g6
+                p46 -= k4 * g6
+                p56 -= k5 * g6
+                p66 -= k6 * g6
+        elif not out2:
+            g0 = p02 + p04
+            g1 = p12 + p14
+            g2 = p22 + p24
+            g3 = p23 + p34
+            g4 = p24 + p44
+            g5 = p25 + p45
+            if t_on:
+                g6 = p26 + p46
+            s = g2 + g4 + r2
+            y = nu2
+            inv = 1.0 / s
+            ky = y * inv
+            x0 += g0 * ky
+            x1 += g1 * ky
+            x2 += g2 * ky
+            x3 += g3 * ky
+            x4 += g4 * ky
+            x5 += g5 * ky
+            k0 = g0 * inv
+            k1 = g1 * inv
+            k2 = g2 * inv
+            k3 = g3 * inv
+            k4 = g4 * inv
+            k5 = g5 * inv
+            p00 -= k0 * g0
+            p01 -= k0 * g1
+            p02 -= k0 * g2
+            p03 -= k0 * g3
+            p04 -= k0 * g4
+            p05 -= k0 * g5
+            p11 -= k1 * g1
+            p12 -= k1 * g2
+            p13 -= k1 * g3
+            p14 -= k1 * g4
+            p15 -= k1 * g5
+            p22 -= k2 * g2
+            p23 -= k2 * g3
+            p24 -= k2 * g4
+            p25 -= k2 * g5
+            p33 -= k3 * g3
+            p34 -= k3 * g4
+            p35 -= k3 * g5
+            p44 -= k4 * g4
+            p45 -= k4 * g5
+            p55 -= k5 * g5
+            if t_on:
+                x6 += g6 * ky
+                k6 = g6 * inv
+                p06 -= k0 * g6
+                p16 -= k1 * g6
+                p26 -= k2 * g6
+                p36 -= k3 * g6
+                p46 -= k4 * g6
+                p56 -= k5 * g6
+                p66 -= k6 * g6
+        # absolute encoder, h = (1 + s) x with its second-order (bilinear) terms
         counts = inputs.encoder_counts
-        enc_fused = False
+        enc_gap = self._enc_gap + 1  # ticks since the last fused encoder sample
         if counts is not None:
             c = 1.0 + x5
             d = x0
@@ -456,10 +706,10 @@ class PoseEstimator:
             g3 = c * p03 + d * p35
             g4 = c * p04 + d * p45
             g5 = c * p05 + d * p55
-            # second-order terms of the bilinear h = (1 + s) x: E[ds dx] = P_xs and
-            # Var(ds dx) = P_xx P_ss + P_xs^2 (exact for a Gaussian prior)
-            s = c * g0 + d * g5 + self._r_enc + p00 * p55 + p05 * p05
-            y = (counts + self._enc_half) * self._m_per_count - c * x0 - p05
+            if t_on:
+                g6 = c * p06 + d * p56
+            s = c * g0 + d * g5 + r_enc + p00 * p55 + p05 * p05
+            y = (counts + enc_half) * m_per_count - c * x0 - p05
             out = y * y > gate * s
             reporting += 1
             if out or win4:
@@ -473,7 +723,8 @@ class PoseEstimator:
             if out:
                 gated[4] += 1
             else:
-                pos_fix = enc_fused = True
+                pos_fix = True
+                enc_gap = 0
                 inv = 1.0 / s
                 ky = y * inv
                 x0 += g0 * ky
@@ -509,38 +760,53 @@ class PoseEstimator:
                 p44 -= k4 * g4
                 p45 -= k4 * g5
                 p55 -= k5 * g5
+                if t_on:
+                    x6 += g6 * ky
+                    k6 = g6 * inv
+                    p06 -= k0 * g6
+                    p16 -= k1 * g6
+                    p26 -= k2 * g6
+                    p36 -= k3 * g6
+                    p46 -= k4 * g6
+                    p56 -= k5 * g6
+                    p66 -= k6 * g6
+        # tachometer, h = (1 + t) v / R; checked every tick, fused per ``tach_fusion``
         omega = inputs.wheel_omega_radps
         if omega is not None:
-            c = self._inv_r
-            g0 = c * p01
-            g1 = c * p11
-            g2 = c * p12
-            g3 = c * p13
-            g4 = c * p14
-            g5 = c * p15
-            if -self._tach_min < omega < self._tach_min:
-                r = self._tach_zero2
+            c = (1.0 + x6) * inv_r
+            d = x1 * inv_r
+            if -tach_min < omega < tach_min:
+                r = tach_zero2
             else:
-                r = self._tach_frac2 * omega * omega + self._tach_abs2
-            s = c * g1 + r
-            y = omega - c * x1
+                r = tach_frac2 * omega * omega + tach_abs2
+            if t_on:
+                s = (c * c * p11 + 2.0 * c * d * p16 + d * d * p66 + r
+                     + (p11 * p66 + p16 * p16) * inv_r * inv_r)
+                y = omega - c * x1 - p16 * inv_r
+            else:  # p16 = 0 while the tach scale is decoupled
+                s = c * c * p11 + d * d * p66 + r + p11 * p66 * inv_r * inv_r
+                y = omega - c * x1
             out = y * y > gate * s
             count_it = True
-            if cfg.slip_detection:
-                alpha = cfg.slip_ewma_alpha
-                ew = (1.0 - alpha) * self._slip_ewma + alpha * y / math.sqrt(s)
+            if slip_on:
+                # EWMA of the innovation against its current standard deviation
+                ew = slip_keep * self._slip_ewma + slip_alpha * y
                 self._slip_ewma = ew
                 if self._slipping:
                     count_it = False
                     self._slip_ok_run = 0 if out else self._slip_ok_run + 1
-                    if self._slip_ok_run >= cfg.slip_clear_steps and abs(ew) < cfg.slip_exit:
+                    if self._slip_ok_run >= slip_clear and ew * ew < slip_exit2 * s:
                         self._slipping = False
                         self._slip_rej_run = 0
                     out = True
                 else:
-                    self._slip_rej_run = self._slip_rej_run + 1 if out else 0
-                    if abs(ew) > cfg.slip_enter or self._slip_rej_run >= cfg.slip_reject_run:
+                    if out:
+                        self._slip_rej_run += 1
+                    elif self._slip_rej_run:
+                        self._slip_rej_run = 0
+                    if ew * ew > slip_enter2 * s or self._slip_rej_run >= slip_run:
                         self._slipping = True
+                        self.slip_events += 1
                         self._slip_ok_run = 0
                         count_it = False
                         out = True
@@ -556,7 +822,15 @@ class PoseEstimator:
                     bits |= _B_TACH
             if out:
                 gated[3] += 1
-            elif self._tach_always or not enc_fused:
+            elif tach_always or enc_gap >= tach_backup_after:
+                t_on = self._t_coupled = True
+                g0 = c * p01 + d * p06
+                g1 = c * p11 + d * p16
+                g2 = c * p12 + d * p26
+                g3 = c * p13 + d * p36
+                g4 = c * p14 + d * p46
+                g5 = c * p15 + d * p56
+                g6 = c * p16 + d * p66
                 inv = 1.0 / s
                 ky = y * inv
                 x0 += g0 * ky
@@ -565,58 +839,68 @@ class PoseEstimator:
                 x3 += g3 * ky
                 x4 += g4 * ky
                 x5 += g5 * ky
+                x6 += g6 * ky
                 k0 = g0 * inv
                 k1 = g1 * inv
                 k2 = g2 * inv
                 k3 = g3 * inv
                 k4 = g4 * inv
                 k5 = g5 * inv
+                k6 = g6 * inv
                 p00 -= k0 * g0
                 p01 -= k0 * g1
                 p02 -= k0 * g2
                 p03 -= k0 * g3
                 p04 -= k0 * g4
                 p05 -= k0 * g5
+                p06 -= k0 * g6
                 p11 -= k1 * g1
                 p12 -= k1 * g2
                 p13 -= k1 * g3
                 p14 -= k1 * g4
                 p15 -= k1 * g5
+                p16 -= k1 * g6
                 p22 -= k2 * g2
                 p23 -= k2 * g3
                 p24 -= k2 * g4
                 p25 -= k2 * g5
+                p26 -= k2 * g6
                 p33 -= k3 * g3
                 p34 -= k3 * g4
                 p35 -= k3 * g5
+                p36 -= k3 * g6
                 p44 -= k4 * g4
                 p45 -= k4 * g5
+                p46 -= k4 * g6
                 p55 -= k5 * g5
-
+                p56 -= k5 * g6
+                p66 -= k6 * g6
         self._win = [win0, win1, win2, win3, win4]
-        self._x = [x0, x1, x2, x3, x4, x5]
-        self._p = [p00, p01, p02, p03, p04, p05, p11, p12, p13, p14, p15,
-                   p22, p23, p24, p25, p33, p34, p35, p44, p45, p55]
-
+        self._enc_gap = enc_gap
+        self._x = [x0, x1, x2, x3, x4, x5, x6]
+        self._p = [
+            p00, p01, p02, p03, p04, p05, p06, p11, p12, p13, p14, p15, p16, p22, p23, p24, p25,
+            p26, p33, p34, p35, p36, p44, p45, p46, p55, p56, p66
+        ]
         # ---------------- strips (rare: generic path on the stored lists)
         if inputs.strip_t_ns:
             if self._strips(t_ns, inputs.strip_t_ns):
                 pos_fix = True
             x0, x1 = self._x[0], self._x[1]
-        if x0 - self._next_strip_x > self._strip_window:
+        if x0 - self._next_strip_x > strip_window:
             self._declare_missed(x0, x1)
-        if x0 - self._last_strip_x < self._strip_active_m:
+        if x0 - self._last_strip_x < strip_active_m:
             bits |= _B_STRIPS
 
         # ---------------- divergence
         if pos_fix:
             self._no_pos_s = 0.0
-        elif abs(x1) > cfg.still_speed_mps:
-            self._no_pos_s += dt
-        reason = None
-        if self._no_pos_s > cfg.position_source_timeout_s:
-            reason = REASON_NO_POSITION
-        elif persistent and persistent >= min(cfg.divergence_min_sources, reporting):
+            reason = None
+        else:
+            if x1 > still or x1 < -still:
+                self._no_pos_s += dt
+            reason = REASON_NO_POSITION if self._no_pos_s > timeout else None
+        if reason is None and persistent and persistent >= min(min_src, reporting):
             reason = REASON_INNOVATION
         if self._slipping:
             bits &= ~_B_TACH
@@ -626,8 +910,8 @@ class PoseEstimator:
             x0,
             x1,
             self._x[2],
-            p[0],
-            p[6],
+            p[_I_XX],
+            p[_I_VV],
             self._strips_seen,
             self._strips_missed,
             reason is not None,
@@ -653,11 +937,11 @@ class PoseEstimator:
 
         Returns the variance (m/s^2)^2 to add to the acceleration (0 = no manoeuvre): the
         inverse-variance combination of the sources must be outside the gate and, with two or more
-        sources, the sources must agree with each other; a single source must persist for
-        ``maneuver_confirm_steps`` ticks.
+        sources, the sources must agree with each other; a single IMU must persist for
+        ``maneuver_confirm_steps`` ticks (the plan alone never triggers one).
         """
         gate = self._gate
-        r1, r2, rp = self._r_imu1, self._r_imu2, self._r_plan
+        r1, r2, rp = self._r_imu1, self._r_imu2, self._r_plan_tick
         wsum = nsum = 0.0
         n_src = 0
         consistent = True
@@ -690,6 +974,8 @@ class PoseEstimator:
             if not consistent:
                 return 0.0
         else:
+            if has_plan:  # the plan alone is a weak prior, not evidence of a manoeuvre
+                return 0.0
             self._acc_run += 1
             if self._acc_run < self.config.maneuver_confirm_steps:
                 return 0.0
@@ -721,15 +1007,13 @@ class PoseEstimator:
         cfg = self.config
         used = False
         spacing = cfg.strip_spacing_m
+        k2 = cfg.strip_gate_sigma**2
         for ts in sorted(edges):
             xs = self._x
-            p = self._p
             tau = (t_ns - ts) * 1e-9
-            hv = -tau
-            ha = -0.5 * tau * tau
-            x_edge = xs[0] + hv * xs[1] + ha * xs[2]
-            var = (p[0] + hv * hv * p[6] + ha * ha * p[11]
-                   + 2.0 * (hv * p[1] + ha * p[2] + hv * ha * p[7]))
+            h = {0: 1.0, 1: -tau, 2: -0.5 * tau * tau}
+            x_edge = xs[0] - tau * xs[1] - 0.5 * tau * tau * xs[2]
+            var = self._quad(h)
             r = self._strip_var0 + xs[1] * xs[1] * self._strip_tvar
             j = round((x_edge - self._first_strip) / spacing)
             if j < self._next_j or j > self._last_strip_j:
@@ -737,10 +1021,10 @@ class PoseEstimator:
                 continue
             s_j = self._first_strip + j * spacing
             d = x_edge - s_j
-            if abs(d) >= cfg.strip_window_m or d * d >= cfg.strip_gate_sigma**2 * (var + r):
+            if abs(d) >= cfg.strip_window_m or d * d >= k2 * (var + r):
                 self.rejected_strip_edges += 1
                 continue
-            self._update_generic({0: 1.0, 1: hv, 2: ha}, s_j - x_edge, r)
+            self._update_generic(h, s_j - x_edge, r)
             self._strips_missed += j - self._next_j
             self._set_next_strip(j + 1)
             self._strips_seen += 1
@@ -748,6 +1032,11 @@ class PoseEstimator:
             self.strip_log.append((ts, j))
             used = True
         return used
+
+    def _quad(self, h: dict[int, float]) -> float:
+        """H P H^T for a sparse row H {index: coefficient}."""
+        p = self._p
+        return sum(ci * cj * p[_UT[i][j]] for i, ci in h.items() for j, cj in h.items())
 
     def _update_generic(self, h: dict[int, float], y: float, r: float) -> None:
         """Scalar Kalman update with a sparse H {index: coefficient} and innovation ``y``."""
@@ -771,26 +1060,29 @@ class PoseEstimator:
 
     @property
     def state(self) -> np.ndarray:
-        """Copy of the state vector [x, v, a, b1, b2, s]."""
+        """Copy of the state vector [x, v, a, b1, b2, s, t]."""
         return np.array(self._x)
 
     @property
     def covariance(self) -> np.ndarray:
-        """Copy of the 6x6 state covariance."""
+        """Copy of the 7x7 state covariance."""
         p = self._p
         return np.array([[p[_UT[i][j]] for j in range(N_STATES)] for i in range(N_STATES)])
 
-    def process_matrices(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """F and Q (6x6) of a prediction over ``dt_s`` seconds."""
+    def process_matrices(
+        self, dt_s: float, no_imu: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """F and Q (7x7) of a prediction over ``dt_s`` seconds (``no_imu``: no IMU this tick)."""
         h = 0.5 * dt_s * dt_s
         f = np.eye(N_STATES)
         f[0, 1] = dt_s
         f[0, 2] = h
         f[1, 2] = dt_s
-        q00, q01, q02, q11, q12, q22, qb, qs = self._process_noise(dt_s)
+        q00, q01, q02, q11, q12, q22, qb, qs, qt = self._process_noise(dt_s, no_imu)
         q = np.zeros((N_STATES, N_STATES))
         q[0, 0], q[0, 1], q[0, 2], q[1, 1], q[1, 2], q[2, 2] = q00, q01, q02, q11, q12, q22
         q[1, 0], q[2, 0], q[2, 1] = q01, q02, q12
         q[3, 3] = q[4, 4] = qb
         q[5, 5] = qs
+        q[6, 6] = qt
         return f, q

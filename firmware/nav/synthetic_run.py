@@ -327,6 +327,7 @@ def pose_config_for(cfg: SyntheticRunConfig, **overrides: object) -> PoseEstimat
         "tach_sigma_frac": cfg.tach_noise_frac,
         "tach_min_omega_radps": 2.0 * math.pi / (cfg.tach_ppr * cfg.tach_timeout_s),
         "encoder_scale_sigma": cfg.radius_error_sigma,
+        "tach_scale_sigma": cfg.radius_error_sigma,
         "strip_time_sigma_s": cfg.strip_time_jitter_s,
         "strip_sigma_m": max(cfg.strip_placement_sigma_m, 1e-4),
     }

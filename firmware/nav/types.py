@@ -125,7 +125,8 @@ class PoseEstimatorConfig:
     """Configuration of :class:`firmware.nav.pose_ekf.PoseEstimator` (joint filter).
 
     State: position x (m), velocity v (m/s), acceleration a (m/s^2), IMU1 and IMU2 biases (m/s^2),
-    encoder scale error s (dimensionless, encoder position = (1 + s) x).
+    encoder-wheel scale error s (encoder position = (1 + s) x) and tach-wheel scale error t
+    (tach = (1 + t) v / R), both dimensionless.
     """
 
     wheel_radius_m: float = 0.1
@@ -135,22 +136,30 @@ class PoseEstimatorConfig:
     track_length_m: float = 1250.0
     # acceleration process model: random walk driven by white jerk
     accel_rw_sigma: float = 2.0  # sqrt of the jerk PSD, m/s^2/sqrt(s)
+    accel_rw_sigma_no_imu: float = 30.0  # used on ticks without any IMU sample
     accel_noise_model: str = "continuous"  # "continuous" white jerk, or "piecewise" increments
     # IMUs (measure a + b_i)
     imu_sigma_mps2: tuple[float, float] = (0.06, 0.08)
     imu_lsb_mps2: float = 0.01  # quantisation step, adds lsb^2 / 12
     imu_bias_sigma_mps2: float = 0.05  # prior of each bias
     imu_bias_rw: float = 1e-4  # bias random walk, m/s^2/sqrt(s)
+    imu_diff_decimation: int = 10  # fuse the IMU difference every n ticks (1 = every tick)
     # planned A-t curve as a pseudo-measurement of a
     plan_sigma_mps2: float = 1.0
     plan_mode: str = "fallback"  # "always", "fallback" (only without IMU) or "off"
+    # the plan's error is correlated over plan_corr_s; fusing it every tick as if independent
+    # would over-count its information, so the per-tick variance is sigma^2 * max(1, corr / dt)
+    plan_corr_s: float = 1.0
     # tachometer z = omega = v / R
     tach_sigma_frac: float = 0.01
     tach_sigma_abs_radps: float = 0.05
     tach_min_omega_radps: float = 3.2  # below this the pulse timer reads 0
-    # "always" fuses the tach every tick; "backup" only when the encoder was not fused this tick
-    # (the tach is still checked every tick for slip and consistency)
+    # "always" fuses the tach every tick; "backup" only once the encoder has not been fused for
+    # tach_backup_after ticks (the tach is still checked every tick for slip and consistency)
     tach_fusion: str = "backup"
+    tach_backup_after: int = 3
+    tach_scale_sigma: float = 0.002  # prior of t (tach wheel radius error); 0 disables t
+    tach_scale_rw: float = 0.0  # per sqrt(s)
     # absolute encoder z = N (1 + s) x / (2 pi R)
     encoder_sigma_counts: float = 1.0 / math.sqrt(12.0)
     encoder_half_count: bool = True  # counts are floor()ed: add half a count
@@ -192,6 +201,8 @@ class PoseEstimatorConfig:
         _check_window(self.innovation_window, self.innovation_max_gated)
         if self.accel_noise_model not in ("continuous", "piecewise"):
             raise ValueError(f"accel_noise_model: {self.accel_noise_model!r}")
+        if self.imu_diff_decimation < 1:
+            raise ValueError("imu_diff_decimation must be >= 1")
         if self.tach_fusion not in ("always", "backup"):
             raise ValueError(f"tach_fusion: {self.tach_fusion!r}")
         if self.plan_mode not in ("always", "fallback", "off"):

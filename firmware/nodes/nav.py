@@ -42,7 +42,7 @@ class NavigationController(Node):
         self.attitude = AttitudeAverager()
         self.plan = RunPlan(accel_mps2=float(c.get("accel_mps2", 4.0)),
                             top_speed_mps=float(c.get("top_speed_mps", 25.0)),
-                            brake_decel_mps2=float(c.get("brake_decel_mps2", 7.0)))
+                            brake_decel_mps2=float(c.get("brake_decel_mps2", 8.0)))
         self.vc_state = PodState.BOOT
         self.launch_t: int | None = None
         self.rear_imu: tuple[int, float] | None = None

@@ -31,7 +31,7 @@ class VehicleController(Node):
         self.plan = RunPlan(
             accel_mps2=float(c.get("accel_mps2", 4.0)),
             top_speed_mps=float(c.get("top_speed_mps", 25.0)),
-            brake_decel_mps2=float(c.get("brake_decel_mps2", 7.0)),
+            brake_decel_mps2=float(c.get("brake_decel_mps2", 8.0)),
             stop_target_m=float(c.get("stop_target_m", 1150.0)),
         )
         self.mass_kg = float(c.get("mass_kg", 250.0))
@@ -236,7 +236,7 @@ class VehicleController(Node):
                 self.brake_cmd, self.brake_path = 1, 1
                 valves = self.devices.get("brake_valves")
                 if valves is not None:
-                    valves.apply("primary")
+                    valves.apply("primary", level="nominal")
             if abs(v) <= 0.05:
                 self.sm.go(S.STOPPED, t_ns, "standstill")
 

@@ -86,6 +86,14 @@ class Node:
             self.tasks.append(Task("heartbeat", 10, 200, self._send_heartbeat, "tx"))
         if self.emergency_message in self.dict.by_name:
             self.tasks.append(Task("emergency_repeat", 10, 200, self._repeat_emergencies, "tx"))
+        self.apply_receive_filters()
+
+    def apply_receive_filters(self) -> None:
+        """Receive filters from the subscriptions (python-can filters: kernel filters on
+        SocketCAN, acceptance filters on the simulated controller)."""
+        if self.bus is not None and self._wanted:
+            self.bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False}
+                                  for i in sorted(self._wanted)])
 
     def rate_table(self) -> list[Task]:
         return []

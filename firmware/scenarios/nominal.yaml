@@ -1,7 +1,7 @@
 name: nominal
 description: >
   A clean run on the default 1250 m track: every node up, every sensor read, no faults.
-duration_s: 60
+duration_s: 80
 seed: 1
 track:
   length_m: 1250

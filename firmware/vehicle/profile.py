@@ -12,7 +12,7 @@ class RunPlan:
 
     accel_mps2: float = 4.0
     top_speed_mps: float = 25.0
-    brake_decel_mps2: float = 7.0
+    brake_decel_mps2: float = 8.0
     stop_target_m: float = 1150.0
     #: extra distance covered while the brakes build up (actuator lag), s
     brake_lag_s: float = 0.15

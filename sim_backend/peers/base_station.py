@@ -13,7 +13,8 @@ Schedule: a list of ``(at_s, command)`` pairs or ``{"at_s": .., "command": ..}``
 Each BASE_CMD is an event frame; ``repeat`` (default 1) sends it that many times,
 ``repeat_interval_ms`` apart, with a new counter each time (the receiver sees duplicates).
 
-Telemetry: ``frames`` (deque of ``(t_s, arbitration_id, data)``, at most ``max_frames``),
+Telemetry: ``frames`` (deque of the received ``can.Message`` objects, wire timestamps, at most
+``max_frames``; drained every ``record_period_ms``),
 ``counts`` (frames per message name, unknown IDs as ``0x...``), ``latest(name)`` (the
 decoded signals of the last frame of that message, decoded on request), ``sent`` (what it
 sent: ``(t_ns, command)``).
@@ -23,6 +24,8 @@ from __future__ import annotations
 
 from collections import Counter, deque
 from typing import Any
+
+import can
 
 from sim_backend.can_bus import SimCanNetwork
 from sim_backend.peers.motor_controller import PeerPort
@@ -76,10 +79,9 @@ class BaseStation:
         self.estop_active = False
         self._next_emcy_ns = 0
         self.sent: list[tuple[int, str]] = []
-        self.frames: deque[tuple[float, int, bytes]] = deque(
-            maxlen=int(p.get("max_frames", 500_000)))
-        self.counts: Counter[str] = Counter()
-        self._last: dict[int, tuple[float, bytes]] = {}
+        self.frames: deque[can.Message] = deque(maxlen=int(p.get("max_frames", 500_000)))
+        self._id_counts: dict[int, int] = {}
+        self._last: dict[int, can.Message] = {}
         self._names = {m.frame_id: m.name for m in self.port.db.messages}
         #: telemetry is drained in batches (frames keep their wire timestamps)
         self.record_period_ns = int(float(p.get("record_period_ms", 10.0)) * 1e6)
@@ -99,14 +101,12 @@ class BaseStation:
         if t_ns < self._next_record_ns:
             return
         self._next_record_ns = t_ns + self.record_period_ns
-        frames, counts, last, names = self.frames, self.counts, self._last, self._names
+        frames, ids, last = self.frames, self._id_counts, self._last
         for msg in port.frames():
             aid = msg.arbitration_id
-            ts = msg.timestamp
-            data = bytes(msg.data)
-            frames.append((ts, aid, data))
-            counts[names.get(aid) or f"0x{aid:03X}"] += 1
-            last[aid] = (ts, data)
+            frames.append(msg)  # delivered frames are fresh objects, never changed after
+            ids[aid] = ids.get(aid, 0) + 1
+            last[aid] = msg
 
     def _send(self, t_ns: int, cmd: str) -> None:
         if cmd == "estop":
@@ -130,16 +130,26 @@ class BaseStation:
         self._queue.insert(self._qi, (self.world.t_ns, cmd))
 
     # ------------------------------------------------------------------ telemetry
+    @property
+    def counts(self) -> Counter[str]:
+        """Frames seen per message name (unknown identifiers as ``0x...``)."""
+        return Counter({self._names.get(aid) or f"0x{aid:03X}": n
+                        for aid, n in self._id_counts.items()})
+
     def latest(self, name: str) -> dict[str, Any] | None:
         m = self.port.by_name[name]
         got = self._last.get(m.frame_id)
         if got is None:
             return None
         try:
-            sig = m.decode(got[1], decode_choices=False)
+            sig = m.decode(bytes(got.data), decode_choices=False)
         except Exception:  # noqa: BLE001 - telemetry never raises on a bad frame
             return None
-        return {"t_s": got[0], **sig}  # type: ignore[dict-item]
+        return {"t_s": got.timestamp, **sig}  # type: ignore[dict-item]
+
+    def shutdown(self) -> None:
+        """Release the CAN controller (end of a run)."""
+        self.port.shutdown()
 
     def summary(self) -> dict[str, Any]:
         return {"sent": [(t * 1e-9, c) for t, c in self.sent], "frames_seen": len(self.frames),

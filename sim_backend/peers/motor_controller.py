@@ -131,6 +131,9 @@ class PeerPort:
         self.rx_frames = 0
         self.bad_frames = 0
 
+    def shutdown(self) -> None:
+        self.bus.shutdown()
+
     def sync(self, t_ns: int) -> None:
         if self.network.now_ns < t_ns:
             self.network.advance_to(t_ns)
@@ -421,7 +424,7 @@ class MotorController:
         msg = self.port.encode("MC_STATUS", {
             "rpm": int(round(_clamp(self.rpm, -32768.0, 32767.0))),
             "torque_nm": round(_clamp(self.torque_nm, -3276.8, 3276.7), 1),
-            "position_m": round(_clamp(self.position_m, 0.0, 3276.75) / 0.05) * 0.05,
+            "position_m": _clamp(self.position_m, 0.0, 3276.75),  # cantools rounds to 0.05
             "state": self.state, "fault": self.fault, "counter": self._cnt_status})
         if self._bad_tx > 0:
             self._bad_tx -= 1
@@ -457,6 +460,10 @@ class MotorController:
         self._cnt_hb = (self._cnt_hb + 1) & 0xFF
         self.port.send("HB_MC", {"counter": self._cnt_hb, "state": self.state,
                                  "health": self.health_bits()})
+
+    def shutdown(self) -> None:
+        """Release the CAN controller (end of a run)."""
+        self.port.shutdown()
 
     def summary(self) -> dict[str, Any]:
         return {"state": self.state, "fault": self.fault, "thrust_n": self.thrust_n,

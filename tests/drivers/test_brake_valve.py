@@ -80,11 +80,14 @@ def test_primary_path_failure_is_seen_as_disagreement() -> None:
     assert s.pressure_switch == 0.0 and not s.disagree  # not yet past the confirm timeout
     s = run(clock, drv, 100)
     assert s.disagree
-    drv.apply("both", t_ns=clock.now_ns())
+    drv.apply("secondary", t_ns=clock.now_ns())  # additive: the primary stays applied
+    assert drv.command == "both" and [ln.value for ln in lines[:2]] == [False, False]
     s = run(clock, drv, 100)
     assert s.pressure_switch == 1.0 and not s.disagree
     run(clock, drv, 200)
     assert all(brakes.in_contact)
+    drv.apply("secondary", exclusive=True)
+    assert drv.command == "secondary" and [ln.value for ln in lines[:2]] == [True, False]
 
 
 def test_nominal_level_uses_the_regulator_line() -> None:

@@ -88,7 +88,7 @@ def test_records_every_frame_it_sees() -> None:
     last = base.latest("VC_STATE")
     assert last is not None and last["planned_speed_mps"] == pytest.approx(4.0)
     assert base.latest("NAV_POSE") is None
-    ts = [f[0] for f in base.frames]
+    ts = [f.timestamp for f in base.frames]
     assert ts == sorted(ts) and len(base.frames) == sum(base.counts.values())
 
 

@@ -130,3 +130,15 @@ def _reference_bits(arb_id: int, data: bytes) -> int:
 @given(st.integers(0, 0x7FF), st.binary(min_size=0, max_size=8))
 def test_fast_frame_length_matches_bit_by_bit_reference(arb_id: int, data: bytes) -> None:
     assert frame_bits(arb_id, False, data) == _reference_bits(arb_id, data)
+
+
+def test_acceptance_filter_from_python_can_filters_counts_what_it_stops() -> None:
+    net, a, b, c = _net()
+    b.set_filters([{"can_id": 0x100, "can_mask": 0x7FF, "extended": False},
+                   {"can_id": 0x200, "can_mask": 0x7FF, "extended": False}])
+    assert b.accept_ids == {0x100, 0x200}
+    for i in (0x100, 0x150, 0x200):
+        a.send(can.Message(arbitration_id=i, data=b"", is_extended_id=False))
+    net.advance_to(10_000_000)
+    assert [b.recv().arbitration_id, b.recv().arbitration_id, b.recv()] == [0x100, 0x200, None]
+    assert b.filtered == 1 and len([c.recv() for _ in range(3)]) == 3
