@@ -69,6 +69,12 @@ class SimPod:
         self.faults.append(ScheduledFault(at_ns, kind, target, params, apply))
         self.faults.sort(key=lambda f: f.at_ns)
 
+    def prepare_fault(self, kind: str, target: str, params: dict[str, Any]) -> Callable[[], None]:
+        """Check a simulation fault against this pod; return the action that applies it."""
+        from sim_backend.faults import prepare
+
+        return prepare(self, kind, target, params)
+
     def _apply_due_faults(self, t_ns: int) -> None:
         for f in self.faults:
             if not f.applied and f.at_ns <= t_ns:

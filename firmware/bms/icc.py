@@ -189,15 +189,13 @@ class IccConfig:
     lp_tau_s: tuple[float, float] = (6.0, 90.0)
     rls_prior_v: float = 0.02
     sigma_memory_s: float = 600.0
-    #: step test on the residual (samples): mean of the last ``step_recent`` samples
-    #: against the mean of ``step_reference`` samples ending ``step_gap`` before them;
-    #: a slow drift cancels, a step (a short's instant R0 * i_short) does not
-    step_recent: int = 10
-    step_gap: int = 2
-    step_reference: int = 40
-    #: flag when the normalised step stays below -step_threshold for step_sustain samples
-    step_threshold: float = 4.5
-    step_sustain: int = 8
+    #: the residual is high-passed against a slow baseline (an EWMA with this time
+    #: constant) so drifts (cells crossing an OCV feature at slightly different SOC,
+    #: relaxation mismatch) cancel while a step (a short's instant R0 * i_short) passes;
+    #: then a one-sided CUSUM for a downward shift, in units of the residual sigma
+    baseline_tau_s: float = 3.0
+    cusum_k: float = 1.0
+    cusum_h: float = 10.0
     #: a sample whose current moved more than this since the previous one does not
     #: advance the sustain counter (voltage/current skew at a current step)
     slew_guard_a: float = 60.0
@@ -231,8 +229,8 @@ class IccResult:
     pair_gate_open: np.ndarray
     flagged: tuple[FlaggedCell, ...]  # latched since the last clear
     new_flags: tuple[FlaggedCell, ...]  # raised by this update
-    residual_z: np.ndarray  # a-priori residual / its predicted sigma, per cell
-    step_z: np.ndarray  # normalised recent-minus-reference residual step, per cell
+    residual_z: np.ndarray  # high-passed residual / its sigma, per cell
+    cusum: np.ndarray  # downward-shift CUSUM of residual_z, per cell (flag above cusum_h)
     dynamics_level: float
     sample_period_s: float
 
@@ -267,13 +265,9 @@ class IccDetector:
         self._lp = np.zeros(2)
         self._lp_sens = np.zeros(2)
         self._sigma2 = np.full(n, cfg.noise_floor_v**2)
-        # cumulative residual sums over a ring long enough for both step windows
-        self._step_len = cfg.step_recent + cfg.step_gap + cfg.step_reference
-        self._cum = np.zeros((self._step_len + 1, n))
-        self._cum_pos = 0
-        self._cum_count = 0
-        self._step_z = np.zeros(n)
-        self._step_count = np.zeros(n, dtype=int)
+        self._baseline = np.zeros(n)
+        self._hp = np.zeros(n)
+        self._cusum = np.zeros(n)
         self._z = np.zeros(n)
         self._i_prev = 0.0
         self.samples = 0
@@ -322,7 +316,7 @@ class IccDetector:
         self._icc_count[:] = 0
         self._abs_time[:] = 0.0
         self._diff_time[:] = 0.0
-        self._step_count[:] = 0
+        self._cusum[:] = 0.0
 
     # ------------------------------------------------------------------ residual model
     def _regressors(self, current_a: float, dt_s: float) -> np.ndarray:
@@ -343,30 +337,19 @@ class IccDetector:
         phi[1:] /= cfg.current_scale_a
         return phi
 
-    def _step_test(self, r: np.ndarray, slew: bool) -> None:
-        """Recent-versus-reference mean of the residual, O(1) per sample through a ring
-        of cumulative sums; counts consecutive samples below -step_threshold."""
+    def _cusum_step(self, r: np.ndarray, sigma: np.ndarray, dt_s: float, slew: bool) -> None:
+        """High-pass the residual against its slow baseline and run the CUSUM on it."""
         cfg = self.config
-        size = self._step_len + 1
-        prev = self._cum[self._cum_pos]
-        self._cum_pos = (self._cum_pos + 1) % size
-        self._cum[self._cum_pos] = prev + r
-        self._cum_count += 1
-        if self._cum_pos == 0:  # re-base once per lap so the sums stay small
-            self._cum -= self._cum[(self._cum_pos + 1) % size].copy()
-        if self._cum_count <= self._step_len or self.samples < cfg.warmup_samples:
-            return
-        m, g, ref = cfg.step_recent, cfg.step_gap, cfg.step_reference
-        at = self._cum_pos
-        c_now = self._cum[at]
-        c_m = self._cum[(at - m) % size]
-        c_mg = self._cum[(at - m - g) % size]
-        c_mgl = self._cum[(at - m - g - ref) % size]
-        d = (c_now - c_m) / m - (c_mg - c_mgl) / ref
-        self._step_z = d / np.sqrt(self._sigma2 * (1.0 / m + 1.0 / ref))
-        low = self._step_z < -cfg.step_threshold
-        if not slew:
-            self._step_count = np.where(low, self._step_count + 1, 0)
+        hp = (r - self._baseline) / sigma
+        armed = self.samples >= cfg.warmup_samples
+        if armed and not slew:
+            self._cusum = np.maximum(0.0, self._cusum - hp - cfg.cusum_k)
+        self._hp = hp
+        alpha = 1.0 - float(np.exp(-dt_s / cfg.baseline_tau_s))
+        if armed:
+            self._baseline += alpha * np.clip(r - self._baseline, -3.0 * sigma, 3.0 * sigma)
+        else:
+            self._baseline = r.copy()
 
     def _residual_step(self, dev: np.ndarray, current_a: float, dt_s: float) -> np.ndarray:
         """Advance the RLS model of each cell's deviation from the pack median and the
@@ -380,7 +363,7 @@ class IccDetector:
         r = dev - phi @ self._theta  # a-priori residual per cell
         sigma = np.sqrt(self._sigma2 * (1.0 + gain_den))
         self._z = r / sigma
-        self._step_test(r, abs(current_a - self._i_prev) > cfg.slew_guard_a)
+        self._cusum_step(r, sigma, dt_s, abs(current_a - self._i_prev) > cfg.slew_guard_a)
         # learning: a Kalman filter over theta with a random-walk model (the intercept
         # may wander as cells' SOC drift apart, the load terms barely), fed a clipped
         # (Huber) residual so one outlier cannot drag the model. Unlike exponential
@@ -426,7 +409,7 @@ class IccDetector:
         # --- residual model / soft-short detector
         if cfg.residual_enabled:
             load_part = self._residual_step(dev, i_a, dt_s)
-            flag(self._step_count >= cfg.step_sustain, METHOD_RESIDUAL)
+            flag(self._cusum > cfg.cusum_h, METHOD_RESIDUAL)
             x_icc = v - load_part
         else:
             x_icc = v
@@ -460,8 +443,8 @@ class IccDetector:
             pair_gate_open=gate_open,
             flagged=tuple(sorted(self._latched.values(), key=lambda f: (f.t_s, f.cell))),
             new_flags=tuple(new),
-            residual_z=self._z.copy(),
-            step_z=self._step_z.copy(),
+            residual_z=self._hp.copy(),
+            cusum=self._cusum.copy(),
             dynamics_level=self._dyn,
             sample_period_s=self.sample_period_s,
         )

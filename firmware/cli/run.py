@@ -162,47 +162,25 @@ class FaultInjector:
             self.records.append(rec)
             self.asm.sim.schedule(int(round(f.at_s * 1e9)), f.kind, f.target, f.params, action)
 
-    def _model(self, target: str) -> Any:
-        m = self.asm.sim.models.get(target)
-        if m is None:
-            raise InputError(f"fault target {target!r}: no such device; devices: "
-                             + ", ".join(sorted(self.asm.sim.models)))
-        return m
-
     def _node(self, target: str) -> Any:
         n = self.nodes.get(target)
         if n is None:
-            raise InputError(f"fault target {target!r}: no such node")
+            raise InputError(f"fault target {target!r}: no such node; nodes: "
+                             + ", ".join(sorted(self.nodes)))
         return n
 
     def _action(self, kind: str, target: str, params: dict[str, Any]):
-        if kind == "sensor_nack":
-            m = self._model(target)
-            return lambda: m.inject("nack", on=True)
-        if kind == "sensor_dead":
-            m = self._model(target)
-            return lambda: m.inject("dead", on=True)
-        if kind == "sensor_stuck":
-            m = self._model(target)
-            return lambda: m.inject("stuck")
         if kind == "heartbeat_loss":
             n = self._node(target)
 
-            def stop_heartbeat() -> None:
-                n.tasks = [t for t in n.tasks if t.name != "heartbeat"]
-                self.asm.extras.setdefault("heartbeat_stopped", []).append(target)
-            return stop_heartbeat
+            return lambda: setattr(n, "heartbeat_enabled", False)
         if kind == "node_hang":
             n = self._node(target)
             return lambda: setattr(n, "hung", True)
-        if kind == "can_frame_loss":
-            net = self.asm.sim.can
-            p = float(params.get("probability", 0.05))
-            return lambda: setattr(net, "frame_loss_p", p)
-        if kind == "can_bus_off":
-            n = self._node(target)
-            return lambda: setattr(n.bus, "bus_off", True)
-        raise InputError(f"fault kind {kind!r} is not supported by this build yet")
+        try:
+            return self.asm.sim.prepare_fault(kind, target, params)
+        except ValueError as exc:
+            raise InputError(f"fault {kind} on {target}: {exc}") from None
 
 
 class Telemetry:

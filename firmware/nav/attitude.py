@@ -78,9 +78,19 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> Quaternion:
 
 
 def quat_angle_rad(q1: Sequence[float], q2: Sequence[float]) -> float:
-    """Rotation angle in rad between two unit quaternions (0..pi)."""
-    d = abs(q1[0] * q2[0] + q1[1] * q2[1] + q1[2] * q2[2] + q1[3] * q2[3])
-    return 2.0 * math.acos(min(1.0, d))
+    """Rotation angle in rad (0..pi) between two orientations given as quaternions.
+
+    Both are normalised first (BNO055 quaternions are quantised, so not exactly unit) and the
+    angle of the relative rotation conj(q1) q2 is taken with atan2, which stays accurate for
+    small angles where acos of the dot product does not.
+    """
+    aw, ax, ay, az = normalize(q1)
+    bw, bx, by, bz = normalize(q2)
+    rw = aw * bw + ax * bx + ay * by + az * bz
+    rx = aw * bx - ax * bw - ay * bz + az * by
+    ry = aw * by + ax * bz - ay * bw - az * bx
+    rz = aw * bz - ax * by + ay * bx - az * bw
+    return 2.0 * math.atan2(math.sqrt(rx * rx + ry * ry + rz * rz), abs(rw))
 
 
 class AttitudeAverager:

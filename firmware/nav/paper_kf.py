@@ -89,7 +89,7 @@ class PaperHierarchicalKF:
         self._enc_offset = -self._h_x * cfg.x0_m  # counts at x = 0
         self._reref_pending = False
         self._strip_count = 0
-        self._last_strip_x = cfg.x0_m
+        self._last_strip_x = -math.inf  # "strips" is active once a strip has been used
         self._no_pos_s = 0.0
         self._win = {"accel": 0, "vel": 0, "pos": 0}
 

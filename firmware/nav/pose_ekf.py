@@ -196,7 +196,7 @@ class PoseEstimator:
         self._set_next_strip(0)  # lowest strip index that may still be associated
         self._strips_seen = 0
         self._strips_missed = 0
-        self._last_strip_x = cfg.x0_m
+        self._last_strip_x = -math.inf  # "strips" is active once a strip has been used
         self._no_pos_s = 0.0
         self.strip_log: list[tuple[int, int]] = []  # (edge t_ns, strip index) associated
         self.rejected_strip_edges = 0
@@ -474,7 +474,7 @@ class PoseEstimator:
             if t_on:
                 g6 = p26 + w1 * p36 + w2 * p46
             s = g2 + w1 * g3 + w2 * g4 + rw
-            y = w1 * z1 + w2 * z2 - x2 - w1 * x3 - w2 * x4
+            y = w1 * nu1 + w2 * nu2
             inv = 1.0 / s
             ky = y * inv
             x0 += g0 * ky

@@ -38,6 +38,11 @@ class NavigationController(Node):
             "track_length_m": float(c.get("track_length_m", 1250.0)),
         }
         self.ours = PoseEstimator(PoseEstimatorConfig(**geometry))
+        self.wheel_radius_m = geometry["wheel_radius_m"]
+        self.counts_per_m = geometry["encoder_counts_per_rev"] / (2 * math.pi
+                                                                 * self.wheel_radius_m)
+        # an 8-byte frame at the DBC bitrate (worst case 135 bits) is ~0.27 ms on the wire
+        self.frame_time_s = 135 / float(self.dict.bitrate)
         self.paper = PaperHierarchicalKF(PaperKFConfig(**geometry))
         self.attitude = AttitudeAverager()
         self.plan = RunPlan(accel_mps2=float(c.get("accel_mps2", 4.0)),
@@ -120,11 +125,17 @@ class NavigationController(Node):
             else None
         omega = counts = None
         if self.odometry and t_ns - self.odometry[0] <= FRESH_NS:
-            sig = self.odometry[1]
+            t_rx, sig = self.odometry
             if int(sig["tach_health"]) == 0:
                 omega = float(sig["wheel_omega_radps"])
-            if int(sig["encoder_health"]) == 0:
-                counts = int(sig["encoder_counts"])
+            if int(sig["encoder_counts"]) is not None and int(sig["encoder_health"]) == 0:
+                # the count was latched when the rear module sent it, one frame time before
+                # it was received, and it is used now: carry it forward over that age with
+                # the wheel speed, so a moving pod's encoder is not read as lagging
+                age_s = (t_ns - t_rx) * 1e-9 + self.frame_time_s
+                v = omega * self.wheel_radius_m if omega is not None else (
+                    self.estimate.velocity_mps if self.estimate is not None else 0.0)
+                counts = int(round(int(sig["encoder_counts"]) + v * age_s * self.counts_per_m))
         strips = tuple(self.strip_times)
         self.strip_times.clear()
         return NavInputs(t_ns=t_ns, imu_accel_mps2=(a1, a2), imu_quat=(q1, q2),

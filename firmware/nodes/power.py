@@ -183,7 +183,8 @@ class PowerNode(Node):
             "current_health": self.device_health("current"), "counter": self._count("pack")})
         if valid:
             self.send("BMS_CELL_STATS", {
-                "min_cell_mv": int(round(v.min() * 1000)), "max_cell_mv": int(round(v.max() * 1000)),
+                "min_cell_mv": int(round(v.min() * 1000)),
+                "max_cell_mv": int(round(v.max() * 1000)),
                 "min_cell_idx": int(np.argmin(v)), "max_cell_idx": int(np.argmax(v)),
                 "balancing_count": int(self.balancing.sum()), "counter": self._count("stats")})
         board = self.topics.get("lm75a")
@@ -239,7 +240,8 @@ class PowerNode(Node):
     def summary(self) -> dict[str, Any]:
         return {"fault_bits": self.fault_bits, "flagged_cell": self.flagged_cell,
                 "balancing_cells_max": self.balancing_max,
-                "min_cell_v": round(self.min_cell_seen, 4), "max_cell_v": round(self.max_cell_seen, 4),
+                "min_cell_v": round(self.min_cell_seen, 4),
+                "max_cell_v": round(self.max_cell_seen, 4),
                 "max_temp_c": round(self.max_temp_seen, 2),
                 "soc_pct_mean": round(float(np.mean(self.soc_filter.soc)) * 100, 3)
                 if self.soc_initialised else None}

@@ -8,6 +8,7 @@ fault runs the emergency braking protocol.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from firmware.runtime.heartbeat import HeartbeatMonitor
@@ -153,6 +154,15 @@ class VehicleController(Node):
 
     # helpers ------------------------------------------------------------------------------
     def _speed(self) -> float | None:
+        """Pod speed: the navigation pose while it is valid and fresh, else the motor
+        controller's speed (its rpm is the wheel-equivalent rpm), so a lost or diverged
+        estimator cannot keep the protocol from seeing the pod stop."""
+        now = self.clock.now_ns()
+        if self.pose is not None and self._pose_fresh(now) and not bool(self.pose["diverged"]):
+            return float(self.pose["velocity_mps"])
+        if self.mc_status is not None and self.mc_status_t is not None and \
+                now - self.mc_status_t <= 100_000_000:
+            return float(self.mc_status["rpm"]) * 2 * math.pi * self.thrust_radius_m / 60.0
         return None if self.pose is None else float(self.pose["velocity_mps"])
 
     def _pose_fresh(self, now: int) -> bool:

@@ -71,6 +71,8 @@ class Node:
         self._wanted: frozenset[int] = frozenset()
         self._hb_counter = 0
         self.hung = False
+        #: a fault scenario can silence the heartbeat alone (the node keeps working)
+        self.heartbeat_enabled = True
         self.crashed: str | None = None
         self.tasks: list[Task] = []
         #: every fault this node declared: (t_ns, reason, detail)
@@ -218,6 +220,8 @@ class Node:
         self._outbox.clear()
 
     def _send_heartbeat(self, t_ns: int) -> None:
+        if not self.heartbeat_enabled:
+            return
         self._hb_counter = (self._hb_counter + 1) & 0xFF
         self.send(self.heartbeat_message, {"counter": self._hb_counter, "state": self.state,
                                             "health": self.health_bits()})

@@ -18,12 +18,9 @@ a write to this port is an ``UnexpectedAccess`` (the command protocol is not mod
 
 from __future__ import annotations
 
-import numpy as np
-
 from drivers.optoncdt1700 import (
     BITS_PER_BYTE,
     DIGITAL_MAX_VALID,
-    SCALE,
     encode_value,
     mm_to_digital,
 )
@@ -164,31 +161,31 @@ class OptoNcdt1700Model(DeviceModel):
 
     def _emit_batch(self, now: int, period_ns: float, truth_now: float) -> None:
         """Fault-free fast path: every value whose second byte is on the wire by ``now``,
-        made with array operations. Same bytes as the per-byte path (same noise stream)."""
-        last = int((now - self._t0 - 2 * self.byte_ns) // period_ns)
-        n = last - self._k + 1
-        if n <= 0:
+        in one go. Same bytes as the per-byte path (same noise stream, same rounding); plain
+        Python because a tick holds only a handful of values."""
+        two = 2 * self.byte_ns
+        k0 = self._k
+        n = 0
+        while self._t0 + int(round((k0 + n) * period_ns)) + two <= now:
+            n += 1
+        if n == 0:
             return
-        k = np.arange(self._k, last + 1)
-        t_k = self._t0 + np.round(k * period_ns).astype(np.int64)
-        keep = t_k + 2 * self.byte_ns <= now
-        n = int(keep.sum())
-        if n <= 0:
-            return
-        t_k = t_k[:n]
         span = now - self._last_pump_ns
-        frac = np.ones(n) if span <= 0 else np.clip((t_k - self._last_pump_ns) / span, 0.0, 1.0)
-        x = self._last_truth + (truth_now - self._last_truth) * frac
+        last_truth = self._last_truth
+        slope = truth_now - last_truth
         if self.noise_scale != 0.0 and self.noise_mm != 0.0:
-            x = x + self.rng.normal(0.0, self.noise_mm * self.noise_scale, n)
-        mr = self.measuring_range_mm
-        d = np.clip(np.round((x / mr + 0.01) / SCALE), 0, DIGITAL_MAX_VALID).astype(np.int64)
-        d = np.where(x < -0.01 * mr, CODE_TOO_CLOSE, np.where(x > 1.01 * mr, CODE_TOO_FAR, d))
-        out = np.empty(2 * n, dtype=np.uint8)
-        out[0::2] = 0x80 | (d >> 7)
-        out[1::2] = d & 0x7F
+            noise = self.rng.normal(0.0, self.noise_mm * self.noise_scale, n).tolist()
+        else:
+            noise = [0.0] * n
+        out = bytearray(2 * n)
+        for j in range(n):
+            t_k = self._t0 + int(round((k0 + j) * period_ns))
+            frac = 1.0 if span <= 0 else min(max((t_k - self._last_pump_ns) / span, 0.0), 1.0)
+            d = self._digital(last_truth + slope * frac + noise[j])
+            out[2 * j] = 0x80 | (d >> 7)
+            out[2 * j + 1] = d & 0x7F
         assert self.port is not None
-        self.port.emit(out.tobytes())
+        self.port.emit(bytes(out))
         self.bytes_sent += 2 * n
         self.values_sent += n
         self._k += n

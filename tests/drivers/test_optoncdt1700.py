@@ -269,3 +269,27 @@ def test_stuck_value_detected_only_with_noise_expected() -> None:
     model.inject("stuck")
     _poll(clock, drv, 5)
     assert drv.health.stuck is True
+
+
+def test_batch_stream_path_gives_the_same_bytes_as_the_byte_path() -> None:
+    """The fault-free fast path must not change what the sensor sends."""
+    from sim_backend.buses import SimSerialPort
+    from sim_backend.models.optoncdt1700 import OptoNcdt1700Model as _Model
+    from sim_backend.world import World
+
+    def run(batch: bool) -> bytes:
+        w = World(seed=3)
+        mod = _Model(w, "ild", {"index": 0})
+        if not batch:
+            mod._emit_batch = lambda *a: None  # type: ignore[method-assign]
+        port = SimSerialPort("p", 115200)
+        mod.connect_serial(port)
+        out = b""
+        for t in range(1, 200):
+            w.advance_to(t * 7_000_000)
+            w.pod.brake_target_mm[0] = 40 - t * 0.1
+            out += port.read_available()
+        return out
+
+    fast, slow = run(True), run(False)
+    assert len(fast) > 6000 and fast == slow
