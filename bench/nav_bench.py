@@ -24,6 +24,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -301,6 +303,7 @@ def step_cost_section(rounds: int) -> dict[str, Any]:
     zs = [np.array([[i.imu_accel_mps2[0]], [i.imu_accel_mps2[1]],
                     [probe.encoder_position_m(i.encoder_counts)]]) for i in inputs]
     block = 200
+    load0 = os.getloadavg()[0]
     totals: dict[str, list[float]] = {"paper_method": [], "ours": [], "filterpy": []}
     for _ in range(rounds):
         ours = PoseEstimator(pose_cfg)
@@ -334,6 +337,8 @@ def step_cost_section(rounds: int) -> dict[str, Any]:
     out["ratio_filterpy_over_ours"] = float(np.median(ratios))
     out["ratio_filterpy_over_paper"] = float(np.median(
         [f / p for f, p in zip(totals["filterpy"], totals["paper_method"], strict=True)]))
+    out["load_average_1min_before_after"] = [load0, os.getloadavg()[0]]
+    out["python"] = platform.python_version()
     out["method"] = (
         f"nominal full run seed 0 ({n} steps), {rounds} rounds, the three filters interleaved in "
         f"blocks of {block} steps; per-step medians over rounds.  ours and paper_method: the whole "
@@ -348,7 +353,9 @@ def print_cost(sec: dict[str, Any]) -> None:
     print("\n== per-step cost (us, median over rounds; min in brackets) ==")
     for k in ("paper_method", "ours", "filterpy"):
         print(f"{k:13s} {sec[k]:8.2f}  [{sec['min_us'][k]:.2f}]")
-    print(f"filterpy / ours = {sec['ratio_filterpy_over_ours']:.2f}x")
+    print(f"filterpy / ours = {sec['ratio_filterpy_over_ours']:.2f}x   (1-min load average "
+          f"{sec['load_average_1min_before_after'][0]:.2f} -> "
+          f"{sec['load_average_1min_before_after'][1]:.2f} on {os.cpu_count()} CPUs)")
 
 
 # ---------------------------------------------------------------------- targets

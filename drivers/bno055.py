@@ -75,6 +75,7 @@ Default rate: 100 Hz, the fusion data output rate in NDOF / IMU / NDOF_FMC_OFF
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
@@ -333,29 +334,46 @@ class Bno055Sample:
         return self.calib == (3, 3, 3, 3)
 
 
+_WORDS = struct.Struct("<22h")  # the 22 little-endian words 0x08..0x33
+_SCALES: dict[int, tuple[float, float, float, bool, UnitScales]] = {}
+
+
+def _scales(unit_sel: int) -> tuple[float, float, float, bool, UnitScales]:
+    got = _SCALES.get(unit_sel)
+    if got is None:
+        sc = UnitScales(unit_sel)
+        got = (sc.accel_lsb_per_mps2, sc.gyro_lsb_per_radps, sc.euler_lsb_per_deg,
+               sc.android, sc)
+        _SCALES[unit_sel] = got
+    return got
+
+
 def decode_burst(raw: bytes, unit_sel: int, t_ns: int = 0) -> Bno055Sample:
     """Decode the 51-byte burst 0x08..0x3A (``suspect`` left False)."""
     if len(raw) != BURST_LEN:
         raise ValueError(f"BNO055 burst is {BURST_LEN} bytes, got {len(raw)}")
-    sc = UnitScales(unit_sel)
-
-    def at(addr: int) -> int:
-        return addr - DATA_FIRST
-
-    acc_lsb = sc.accel_lsb_per_mps2
-    temp_raw = int.from_bytes(raw[at(0x34):at(0x34) + 1], "little", signed=True)
+    acc_lsb, gyr_lsb, eul_lsb, android, sc = _scales(unit_sel)
+    # word i is the s16 at 0x08 + 2 i: ACC 0..2, MAG 3..5, GYR 6..8, EUL 9..11,
+    # QUA 12..15, LIA 16..18, GRV 19..21
+    w = _WORDS.unpack_from(raw, 0)
+    pitch = w[11] / eul_lsb
+    if android:
+        pitch = -pitch  # UNVERIFIED: Android pitch decreases clockwise (Table 3-13)
+    temp_raw = raw[0x34 - DATA_FIRST]
+    if temp_raw > 127:
+        temp_raw -= 256
     return Bno055Sample(
         t_ns=t_ns,
-        linear_accel_mps2=_vec(raw, at(0x28), acc_lsb),
-        gravity_mps2=_vec(raw, at(0x2E), acc_lsb),
-        accel_mps2=_vec(raw, at(0x08), acc_lsb),
-        mag_ut=_vec(raw, at(0x0E), MAG_LSB_PER_UT),
-        gyro_radps=_vec(raw, at(0x14), sc.gyro_lsb_per_radps),
-        euler_deg=decode_euler(raw[at(0x1A):at(0x20)], unit_sel),
-        quaternion=decode_quaternion(raw[at(0x20):at(0x28)]),
-        calib=decode_calib_stat(raw[at(0x35)]),
-        sys_status=raw[at(0x39)],
-        sys_err=raw[at(0x3A)],
+        linear_accel_mps2=(w[16] / acc_lsb, w[17] / acc_lsb, w[18] / acc_lsb),
+        gravity_mps2=(w[19] / acc_lsb, w[20] / acc_lsb, w[21] / acc_lsb),
+        accel_mps2=(w[0] / acc_lsb, w[1] / acc_lsb, w[2] / acc_lsb),
+        mag_ut=(w[3] / MAG_LSB_PER_UT, w[4] / MAG_LSB_PER_UT, w[5] / MAG_LSB_PER_UT),
+        gyro_radps=(w[6] / gyr_lsb, w[7] / gyr_lsb, w[8] / gyr_lsb),
+        euler_deg=(w[9] / eul_lsb, w[10] / eul_lsb, pitch),
+        quaternion=(w[12] / QUA_LSB, w[13] / QUA_LSB, w[14] / QUA_LSB, w[15] / QUA_LSB),
+        calib=decode_calib_stat(raw[0x35 - DATA_FIRST]),
+        sys_status=raw[0x39 - DATA_FIRST],
+        sys_err=raw[0x3A - DATA_FIRST],
         temperature_c=sc.temperature_c(temp_raw),
     )
 
@@ -382,7 +400,8 @@ class Bno055(Driver):
     """BNO055 in a fusion mode (NDOF by default), polled at the fusion output rate."""
 
     compatible: ClassVar[tuple[str, ...]] = ("bosch,bno055",)
-    startup_ns: ClassVar[int] = BOOT_WAIT_NS  # reset/power-on to I2C ready, 650 ms typ [sensor_facts §2.3]
+    #: reset/power-on to I2C ready, 650 ms typ [sensor_facts §2.3]
+    startup_ns: ClassVar[int] = BOOT_WAIT_NS
     #: fusion data output rate in NDOF [BNO-DS p31 Table 3-14]
     default_rate_hz: ClassVar[float] = 100.0
 

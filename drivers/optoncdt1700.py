@@ -124,20 +124,27 @@ class FrameParser:
 
     def feed(self, data: bytes) -> list[int]:
         out: list[int] = []
+        high = self._high
+        aligned = self._aligned
+        resyncs = 0
         for b in data:
-            self.stats.bytes += 1
             if b & 0x80:
-                if self._high is not None:
-                    self.stats.resyncs += 1  # H after H: the L byte was lost
-                self._high = b
-            elif self._high is None:
-                if self._aligned:
-                    self.stats.resyncs += 1  # L without H: the H byte was lost
+                if high is not None:
+                    resyncs += 1  # H after H: the L byte was lost
+                high = b
+            elif high is None:
+                if aligned:
+                    resyncs += 1  # L without H: the H byte was lost
             else:
-                out.append(((self._high & 0x7F) << 7) | b)
-                self._high = None
-                self._aligned = True
-                self.stats.frames += 1
+                out.append(((high & 0x7F) << 7) | b)
+                high = None
+                aligned = True
+        self._high = high
+        self._aligned = aligned
+        stats = self.stats
+        stats.bytes += len(data)
+        stats.resyncs += resyncs
+        stats.frames += len(out)
         return out
 
 
@@ -239,12 +246,19 @@ class OptoNcdt1700(Driver):
             return None
         valid: list[int] = []
         for v in values:
-            st = status_of(v)
-            if st is Ild1700Status.OK:
+            if v <= DIGITAL_MAX_VALID:  # status_of(v) is OK
                 valid.append(v)
-                self._track_stuck(v)
             else:
+                st = status_of(v)
                 self.stats.error_codes[st.name] = self.stats.error_codes.get(st.name, 0) + 1
+        if valid and self.stuck_after_frames > 0:
+            # ``_track_stuck`` over the valid values, in one pass
+            same, last = self._same, self._last_valid
+            for v in valid:
+                same = same + 1 if v == last else 0
+                last = v
+            self._same, self._last_valid = same, last
+            self.health.stuck = same + 1 >= self.stuck_after_frames
         latest = values[-1]
         status = status_of(latest)
         if self.report == "mean" and valid:

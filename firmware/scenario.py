@@ -73,6 +73,10 @@ class ExpectCfg(Strict):
     min_can_frames: int | None = Field(None, ge=0)
     frames_seen: list[str] | None = None
     max_bus_load_pct: float | None = Field(None, gt=0, le=100)
+    #: the pod must stop at least this far before the track end
+    min_track_end_margin_m: float | None = None
+    #: the HV contactors must be open (True) or closed (False) at the end
+    contactors_open: bool | None = None
 
 
 class Scenario(Strict):

@@ -66,13 +66,34 @@ class CrcFraming(Protocol):
     def unframe_read(self, addr7: int, raw: bytes) -> bytes: ...
 
 
-def crc8(data: Iterable[int], poly: int = 0x07, init: int = 0x00) -> int:
-    """CRC-8, MSB first, no reflection, no final XOR (poly x^8+x^2+x+1 by default)."""
+def _crc8_bitwise(data: Iterable[int], poly: int, init: int) -> int:
     crc = init
     for byte in data:
         crc ^= byte
         for _ in range(8):
             crc = ((crc << 1) ^ poly) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc
+
+
+_CRC8_TABLES: dict[int, tuple[int, ...]] = {}
+
+
+def _crc8_table(poly: int) -> tuple[int, ...]:
+    table = _CRC8_TABLES.get(poly)
+    if table is None:
+        table = tuple(_crc8_bitwise((b,), poly, 0) for b in range(256))
+        _CRC8_TABLES[poly] = table
+    return table
+
+
+def crc8(data: Iterable[int], poly: int = 0x07, init: int = 0x00) -> int:
+    """CRC-8, MSB first, no reflection, no final XOR (poly x^8+x^2+x+1 by default).
+
+    Byte-wise through a 256-entry table per polynomial (same result as the bit loop)."""
+    table = _CRC8_TABLES.get(poly) or _crc8_table(poly)
+    crc = init
+    for byte in data:
+        crc = table[(crc ^ byte) & 0xFF]
     return crc
 
 
@@ -100,11 +121,15 @@ class PerByteCrc8Framing:
         return 2 * length
 
     def unframe_read(self, addr7: int, raw: bytes) -> bytes:
+        table = _CRC8_TABLES.get(self.poly) or _crc8_table(self.poly)
+        init = self.init
         out = bytearray()
         for i in range(0, len(raw), 2):
             b, got = raw[i], raw[i + 1]
-            covered = [(addr7 << 1) | 1, b] if i == 0 else [b]
-            want = crc8(covered, self.poly, self.init)
+            if i == 0:  # covers [(addr << 1) | 1, data0]
+                want = table[(table[(init ^ ((addr7 << 1) | 1)) & 0xFF] ^ b) & 0xFF]
+            else:  # covers its data byte alone
+                want = table[(init ^ b) & 0xFF]
             if got != want:
                 raise CrcError(
                     f"CRC mismatch at byte {i // 2}: got 0x{got:02X}, want 0x{want:02X}"
@@ -189,6 +214,8 @@ class RegisterMap:
                 self._by_addr[key] = r
         self._page: int | None = None
         self._cache: dict[str, int] = {}
+        #: (first, length) -> first register of a burst already checked (the map is fixed)
+        self._block_ok: dict[tuple[str, int], Reg] = {}
 
     # paging -------------------------------------------------------------------------------
     def _select_page(self, page: int | None) -> None:
@@ -240,14 +267,20 @@ class RegisterMap:
 
         Every byte address covered must belong to a readable register on the same page.
         """
-        r0 = self.reg(first)
-        for a in range(r0.addr, r0.addr + length):
-            r = self._by_addr.get((r0.page, a))
-            if r is None or not r.readable:
-                raise RegisterAccessError(
-                    f"{self.name}: burst from {first} covers unreadable address 0x{a:02X}"
-                )
-        self._select_page(r0.page)
+        key = (first, length)
+        r0 = self._block_ok.get(key)
+        if r0 is None:
+            r0 = self.reg(first)
+            for a in range(r0.addr, r0.addr + length):
+                r = self._by_addr.get((r0.page, a))
+                if r is None or not r.readable:
+                    raise RegisterAccessError(
+                        f"{self.name}: burst from {first} covers unreadable address 0x{a:02X}"
+                    )
+            self._block_ok[key] = r0
+        page = r0.page
+        if page is not None and page != self._page and self.page_reg is not None:
+            self._select_page(page)
         return self.transport.read(r0.addr, length)
 
     def cached(self, name: str) -> int | None:

@@ -38,7 +38,7 @@ class SimI2cBus:
         if not msgs:
             return []
         addr = msgs[0].addr
-        if any(m.addr != addr for m in msgs):
+        if len(msgs) > 1 and any(m.addr != addr for m in msgs):
             # one combined transfer could address several chips; none of ours does
             out: list[bytes] = []
             for m in msgs:

@@ -25,6 +25,8 @@ class _Pending:
     seq: int
     msg: can.Message
     sender: SimCanBus
+    #: arbitration key, fixed when the frame is queued (see ``_arbitration_key``)
+    key: tuple[int, int, int, int] | None = field(default=None, compare=False)
 
 
 @dataclass
@@ -84,19 +86,39 @@ class SimCanNetwork:
 
     def queue(self, sender: SimCanBus, msg: can.Message) -> None:
         self._seq += 1
-        sender.tx_queue.append(_Pending(self.now_ns, self._seq, msg, sender))
+        p = _Pending(self.now_ns, self._seq, msg, sender)
+        p.key = _arbitration_key(p)
+        sender.tx_queue.append(p)
 
     def advance_to(self, t_ns: int) -> None:
         """Run arbitration and transmission for every frame that starts before ``t_ns``."""
+        nodes = self.nodes
         while True:
-            heads = [p for n in self.nodes for p in n.tx_queue]
-            if not heads:
+            # one pass over every controller's queue: the earliest queued time, the best
+            # frame among those already queued when the bus frees up, and the best among
+            # the earliest ones (the contenders when the bus is idle before any is queued)
+            bus_free = self.bus_free_ns
+            first = None
+            w_busy = k_busy = w_first = k_first = None
+            for n in nodes:
+                for p in n.tx_queue:
+                    q = p.queued_ns
+                    k = p.key or _arbitration_key(p)
+                    if q <= bus_free and (k_busy is None or k < k_busy):
+                        w_busy, k_busy = p, k
+                    if first is None or q < first:
+                        first, w_first, k_first = q, p, k
+                    elif q == first and k < k_first:  # type: ignore[operator]
+                        w_first, k_first = p, k
+            if first is None:
                 break
-            start = max(self.bus_free_ns, min(p.queued_ns for p in heads))
+            if bus_free >= first:
+                start, winner = bus_free, w_busy
+            else:
+                start, winner = first, w_first
             if start >= t_ns:
                 break
-            contenders = [p for p in heads if p.queued_ns <= start]
-            winner = min(contenders, key=_arbitration_key)
+            assert winner is not None
             winner.sender.tx_queue.remove(winner)
             end = start + self._frame_ns(winner.msg)
             self.stats.add_busy(start, end)
@@ -120,11 +142,13 @@ class SimCanNetwork:
             for fn in self.on_frame:
                 fn(delivered, winner.sender.node_name)
             aid = m.arbitration_id
-            for n in self.nodes:
-                if n is winner.sender or n.bus_off:
+            ext = m.is_extended_id
+            sender = winner.sender
+            for n in nodes:
+                if n is sender or n.bus_off:
                     continue
                 accept = n.accept_ids
-                if accept is not None and (aid not in accept or m.is_extended_id):
+                if accept is not None and (aid not in accept or ext):
                     n.filtered += 1  # hardware acceptance filter: never reaches the FIFO
                     continue
                 if len(n.rx_queue) >= n.rx_capacity:

@@ -9,8 +9,8 @@ the data bytes; stuffing is counted run by run.
 
 from __future__ import annotations
 
-from functools import lru_cache
 import re
+from functools import lru_cache
 
 CRC15_POLY = 0x4599
 TAIL_BITS = 1 + 2 + 7 + 3  # CRC delimiter, ACK slot + delimiter, EOF, intermission
@@ -82,10 +82,75 @@ def _header(arbitration_id: int, is_extended: bool, dlc: int, is_remote: bool) -
 
 _BYTE_BITS = [f"{b:08b}" for b in range(256)]
 
+# Stuffing as a state machine, fed a byte at a time through tables. State = 5 * last bit
+# + length of the run of equal bits (stuff bits included) that ends the stream, 1..4; the
+# empty stream is state 5 (last bit 1, run 0), so the SOF starts a run either way. Five
+# equal bits insert a stuff bit of the other value, which starts the next run: exactly the
+# run-by-run count of ``stuffed_count``.
+_START_STATE = 5
+
+
+def _stuff_walk(state: int, value: int, nbits: int) -> tuple[int, int]:
+    last, run = divmod(state, 5)
+    stuff = 0
+    for i in range(nbits - 1, -1, -1):
+        bit = (value >> i) & 1
+        if bit == last:
+            run += 1
+        else:
+            last, run = bit, 1
+        if run == 5:
+            stuff += 1
+            last, run = 1 - last, 1
+    return 5 * last + run, stuff
+
+
+def _stuff_table(nbits: int) -> list[int]:
+    """(state << nbits | value) -> new state | stuff bits << 4."""
+    table = [0] * (10 << nbits)
+    for state in range(10):
+        for value in range(1 << nbits):
+            new, stuff = _stuff_walk(state, value, nbits)
+            table[(state << nbits) | value] = new | (stuff << 4)
+    return table
+
+
+_STUFF8 = _stuff_table(8)
+_STUFF7 = _stuff_table(7)
+
+
+@lru_cache(maxsize=8192)
+def _header_stuffing(arbitration_id: int, is_extended: bool, dlc: int, is_remote: bool
+                     ) -> tuple[int, int, int, int]:
+    """(header bits, CRC register, stuffing state, stuff bits) after the header."""
+    head, head_crc = _header(arbitration_id, is_extended, dlc, is_remote)
+    state, stuff = _stuff_walk(_START_STATE, int(head, 2), len(head))
+    return len(head), head_crc, state, stuff
+
 
 @lru_cache(maxsize=65536)
 def frame_bits(arbitration_id: int, is_extended: bool, data: bytes, is_remote: bool = False) -> int:
     """Bits on the wire for one classic data/remote frame, intermission included."""
+    n_head, crc, state, stuff = _header_stuffing(arbitration_id, is_extended, len(data),
+                                                 is_remote)
+    body = b"" if is_remote else bytes(data)
+    table, t8 = _TABLE, _STUFF8
+    for byte in body:
+        crc = ((crc << 8) & 0x7FFF) ^ table[((crc >> 7) ^ byte) & 0xFF]
+        e = t8[(state << 8) | byte]
+        state = e & 0xF
+        stuff += e >> 4
+    # the 15 CRC bits: the high 7, then the low 8
+    e = _STUFF7[(state << 7) | (crc >> 8)]
+    stuff += e >> 4
+    e = t8[((e & 0xF) << 8) | (crc & 0xFF)]
+    stuff += e >> 4
+    return n_head + 8 * len(body) + 15 + stuff + TAIL_BITS
+
+
+def frame_bits_reference(arbitration_id: int, is_extended: bool, data: bytes,
+                         is_remote: bool = False) -> int:
+    """The same length from the frame's bit string (kept to pin the table path)."""
     head, head_crc = _header(arbitration_id, is_extended, len(data), is_remote)
     body = b"" if is_remote else bytes(data)
     crc = _crc15_bytes(head_crc, body)

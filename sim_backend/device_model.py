@@ -10,7 +10,10 @@ misbehave the way real ones do.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
+from operator import itemgetter
+from typing import Any
 
 import numpy as np
 
@@ -178,9 +181,32 @@ class RegisterFileModel(DeviceModel):
 
     def read_burst(self, addr: int, length: int) -> bytes:
         self.refresh()
-        out = bytes(self.read_reg(addr + i) for i in range(length))
+        getter = None
+        if not self.faults.stuck and type(self).read_reg is RegisterFileModel.read_reg:
+            getter = self._burst_getter(addr, length)
+        if getter is None:
+            out = bytes(self.read_reg(addr + i) for i in range(length))
+        else:
+            out = bytes(getter(self.regs)) if length > 1 else bytes((getter(self.regs),))
         self.access_log.append((self.t_ns, "r", addr, length))
         return self.corrupt(out)
+
+    def _burst_getter(self, addr: int, length: int) -> Callable[[dict], Any] | None:
+        """An ``itemgetter`` over a burst whose every address is a readable register, made
+        once per (addr, length); None when the range is not all readable (the per-byte
+        path then raises at the first bad address, as before)."""
+        cache = self.__dict__.setdefault("_burst_cache", {})
+        key = (addr, length)
+        try:
+            return cache[key]
+        except KeyError:
+            pass
+        addrs = range(addr, addr + length)
+        defs = self.defs
+        ok = length > 0 and all((d := defs.get(a)) is not None and d.readable for a in addrs)
+        getter = itemgetter(*addrs) if ok else None
+        cache[key] = getter
+        return getter
 
     # I2C protocol -----------------------------------------------------------------------
     def i2c_transfer(self, msgs: list[I2cMsg]) -> list[bytes]:

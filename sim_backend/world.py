@@ -105,11 +105,17 @@ class World:
         self._after_step.append(fn)
 
     def advance_to(self, t_ns: int) -> None:
-        dt_s = self.substep_ns * 1e-9
-        while self.t_ns + self.substep_ns <= t_ns:
-            self.t_ns += self.substep_ns
-            for p in self._physics:
-                p.step(self.t_ns, dt_s)
+        sub = self.substep_ns
+        dt_s = sub * 1e-9
+        physics = self._physics
+        steps = [p.step for p in physics]
+        while self.t_ns + sub <= t_ns:
+            t = self.t_ns + sub
+            self.t_ns = t
+            if len(steps) != len(physics):  # a part was added during this advance
+                steps = [p.step for p in physics]
+            for step in steps:
+                step(t, dt_s)
         if t_ns > self.t_ns:
             # between sub-steps: time moves, the state holds until the next sub-step
             self.t_ns = t_ns

@@ -183,7 +183,7 @@ class IccConfig:
     # current-normalised residual (soft-short detector)
     residual_enabled: bool = True
     #: random walk of each cell's offset from the median and of its load coefficients
-    offset_walk_v_per_sqrt_s: float = 1.0e-4
+    offset_walk_v_per_sqrt_s: float = 2.0e-5
     load_term_walk_v_per_sqrt_s: float = 1.0e-5
     current_scale_a: float = 100.0
     lp_tau_s: tuple[float, float] = (6.0, 90.0)
@@ -194,12 +194,21 @@ class IccConfig:
     #: relaxation mismatch) cancel while a step (a short's instant R0 * i_short) passes;
     #: then a one-sided CUSUM for a downward shift, in units of the residual sigma
     baseline_tau_s: float = 3.0
+    baseline_max_alpha: float = 0.05
     cusum_k: float = 1.0
     cusum_h: float = 10.0
+    #: while the CUSUM is above this fraction of cusum_h the cell's baseline and model
+    #: hold still, for at most suspect_hold_s
+    suspect_fraction: float = 0.2
+    suspect_hold_s: float = 2.0
     #: a sample whose current moved more than this since the previous one does not
     #: advance the sustain counter (voltage/current skew at a current step)
     slew_guard_a: float = 60.0
     warmup_samples: int = 20
+    #: the residual CUSUM arms once the fast load terms (I, LP1, dLP1/dtau1) are known to
+    #: this 1-sigma (V per current_scale_a); before that (typically the first one or two
+    #: runs after power-up) only ICC and the absolute/differential limits protect
+    arm_load_std_v: float = 1.0e-3
     # fallbacks
     rest_current_a: float = 5.0
     uv_limit_v: float = 2.3
@@ -266,6 +275,13 @@ class IccDetector:
         self._lp_sens = np.zeros(2)
         self._sigma2 = np.full(n, cfg.noise_floor_v**2)
         self._baseline = np.zeros(n)
+        # the baseline's own noise: var(r - baseline) = var(r) (1 + a / (2 - a))
+        a_max = cfg.baseline_max_alpha
+        self._hp_scale = float(np.sqrt(1.0 + a_max / (2.0 - a_max)))
+        self._suspect_s = np.zeros(n)
+        self._hold = np.zeros(n, dtype=bool)
+        self._arm_p = (cfg.arm_load_std_v / cfg.noise_floor_v) ** 2
+        self.residual_armed = False
         self._hp = np.zeros(n)
         self._cusum = np.zeros(n)
         self._z = np.zeros(n)
@@ -340,21 +356,32 @@ class IccDetector:
     def _cusum_step(self, r: np.ndarray, sigma: np.ndarray, dt_s: float, slew: bool) -> None:
         """High-pass the residual against its slow baseline and run the CUSUM on it."""
         cfg = self.config
-        hp = (r - self._baseline) / sigma
+        hp = (r - self._baseline) / (sigma * self._hp_scale)
         armed = self.samples >= cfg.warmup_samples
-        if armed and not slew:
+        if not self.residual_armed:
+            self._cusum[:] = 0.0
+        elif armed and not slew:
             self._cusum = np.maximum(0.0, self._cusum - hp - cfg.cusum_k)
         self._hp = hp
-        alpha = 1.0 - float(np.exp(-dt_s / cfg.baseline_tau_s))
+        # a cell whose CUSUM is rising is "suspect": its baseline (and its RLS model, see
+        # _residual_step) hold still, so a real step is not absorbed before it is
+        # flagged; the hold is time-limited so a slow drift cannot lock a cell in
+        suspect = self._cusum > cfg.suspect_fraction * cfg.cusum_h
+        self._suspect_s = np.where(suspect, self._suspect_s + dt_s, 0.0)
+        self._hold = suspect & (self._suspect_s <= cfg.suspect_hold_s)
+        # the baseline averages at least ~2/baseline_max_alpha samples, so at the slow
+        # rest rate a few noisy samples cannot shift it
+        alpha = min(1.0 - float(np.exp(-dt_s / cfg.baseline_tau_s)), cfg.baseline_max_alpha)
         if armed:
-            self._baseline += alpha * np.clip(r - self._baseline, -3.0 * sigma, 3.0 * sigma)
+            step = alpha * np.clip(r - self._baseline, -3.0 * sigma, 3.0 * sigma)
+            self._baseline += np.where(self._hold, 0.0, step)
         else:
             self._baseline = r.copy()
 
     def _residual_step(self, dev: np.ndarray, current_a: float, dt_s: float) -> np.ndarray:
         """Advance the RLS model of each cell's deviation from the pack median and the
         CUSUM on its normalised a-priori residual; returns the load-dependent part of the
-        deviation (removed before the ICC)."""
+        deviation model's prediction (removed before the ICC)."""
         cfg = self.config
         phi = self._regressors(current_a, dt_s)
         p = self._p
@@ -370,15 +397,19 @@ class IccDetector:
         # forgetting this does not forget the load terms during a long rest. A fault step
         # is absorbed only slowly (the intercept gain is small once learnt).
         k = p_phi / (1.0 + gain_den)
-        self._theta += k[:, None] * np.clip(r, -3.0 * sigma, 3.0 * sigma)[None, :]
+        r_learn = np.where(self._hold, 0.0, np.clip(r, -3.0 * sigma, 3.0 * sigma))
+        self._theta += k[:, None] * r_learn[None, :]
         # symmetric by construction (outer product of one vector with itself)
         self._p = p - np.outer(p_phi, p_phi) / (1.0 + gain_den) + self._q_theta * dt_s
+        if not self.residual_armed:
+            fast = np.diag(self._p)[[1, 2, 4]]
+            self.residual_armed = bool(np.all(fast < self._arm_p))
         if self.samples >= cfg.warmup_samples:
             alpha = min(1.0, dt_s / cfg.sigma_memory_s)
             r2 = np.minimum(r * r / (1.0 + gain_den), 9.0 * self._sigma2)
             self._sigma2 += alpha * (r2 - self._sigma2)
             np.maximum(self._sigma2, (0.5 * cfg.noise_floor_v) ** 2, out=self._sigma2)
-        return phi[1:] @ self._theta[1:]
+        return phi @ self._theta
 
     # ------------------------------------------------------------------ main entry
     def update(self, cell_voltages_v: np.ndarray, current_a: float, dt_s: float) -> IccResult:
@@ -408,9 +439,9 @@ class IccDetector:
 
         # --- residual model / soft-short detector
         if cfg.residual_enabled:
-            load_part = self._residual_step(dev, i_a, dt_s)
+            expected_dev = self._residual_step(dev, i_a, dt_s)
             flag(self._cusum > cfg.cusum_h, METHOD_RESIDUAL)
-            x_icc = v - load_part
+            x_icc = v - expected_dev
         else:
             x_icc = v
 

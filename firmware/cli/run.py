@@ -287,6 +287,9 @@ def build_summary(sc: Scenario, asm: Any, wall_s: float, injector: FaultInjector
     world = asm.sim.world
     summary["stop_position_m"] = round(world.pod.position_m, 3)
     summary["track_end_margin_m"] = round(world.track.length_m - world.pod.position_m, 3)
+    summary["hv_contactor_closed"] = bool(world.elec.hv_contactor_closed)
+    summary["max_speed_mps"] = round(max((r[2] for r in telemetry.rows), default=0.0), 3) \
+        if telemetry is not None else None
     _fill_fault_latencies(summary["faults"], asm)
     if telemetry is not None:
         est = telemetry.estimation()
@@ -353,6 +356,14 @@ def check_expectations(sc: Scenario, summary: dict[str, Any], asm: Any) -> list[
                       f"{summary.get('emergency', {}).get('reason')}")
     if e.final_state is not None and summary.get("final_state") != e.final_state:
         failed.append(f"final_state: expected {e.final_state}, got {summary.get('final_state')}")
+    if e.min_track_end_margin_m is not None and \
+            summary["track_end_margin_m"] < e.min_track_end_margin_m:
+        failed.append(f"min_track_end_margin_m: stopped {summary['track_end_margin_m']} m "
+                      f"before the end < {e.min_track_end_margin_m}")
+    if e.contactors_open is not None:
+        is_open = not summary.get("hv_contactor_closed", True)
+        if is_open != e.contactors_open:
+            failed.append(f"contactors_open: expected {e.contactors_open}, got {is_open}")
     for key, limit, field in (("max_detection_latency_s", e.max_detection_latency_s,
                                "detected_t_s"),
                               ("max_brake_latency_s", e.max_brake_latency_s, "brake_cmd_t_s")):

@@ -1,35 +1,41 @@
 """Joint pose estimator ("ours"): one filter over all navigation sensors.
 
-State (index: meaning, unit):
+State, kept in the *encoder frame* (index: meaning, unit):
 
-    0 x   position from the start, m
-    1 v   velocity, m/s
-    2 a   acceleration, m/s^2
-    3 b1  IMU1 bias, m/s^2
-    4 b2  IMU2 bias, m/s^2
-    5 s   encoder-wheel scale error: encoder position = (1 + s) x
-    6 t   tach-wheel scale error: tach reads (1 + t) v / R
+    0 xi     encoder-frame position (1 + s) x, m         (x: true position from the start)
+    1 u      encoder-frame velocity (1 + s) v, m/s
+    2 alpha  encoder-frame acceleration (1 + s) a, m/s^2
+    3 b1     IMU1 bias, m/s^2
+    4 b2     IMU2 bias, m/s^2
+    5 s      encoder-wheel scale error (radius error of the encoder wheel)
+    6 t      tach-wheel scale error
 
-Process model: constant acceleration over a step with a driven by white jerk (``continuous``: PSD
-``accel_rw_sigma**2``; ``piecewise``: an increment of variance ``accel_rw_sigma**2 dt`` at the
+Why the encoder frame: the encoder resolves 0.15 mm while the true position is uncertain by s x
+(decimetres before the first strip).  In true-frame coordinates its model (1 + s) x is bilinear
+and a first-order EKF update becomes inconsistent (NEES of (x, s) grows without bound); in the
+encoder frame the encoder is linear (z = xi) and the bilinear terms move to sensors whose noise
+dwarfs the products of uncertainties (IMU: alpha / (1 + s); tach; strips).  Outputs and the
+``state``/``covariance`` properties are converted back: x = xi / (1 + s), v = u / (1 + s),
+a = alpha / (1 + s), covariances through the Jacobian of that map.
+
+Process model: constant acceleration over a step with alpha driven by white jerk (``continuous``:
+PSD ``accel_rw_sigma**2``; ``piecewise``: an increment of variance ``accel_rw_sigma**2 dt`` at the
 start of the step, which matches a piecewise-constant truth); biases and scales are random walks.
 On ticks without any IMU the jerk PSD is ``accel_rw_sigma_no_imu**2``: nothing then observes the
 acceleration directly, so the model itself must cover brake onsets and thrust cut-offs.
 
-Measurements (scalar updates, in this order each tick):
+Measurements (scalar EKF updates, in this order each tick):
 
-    plan     z = a                      (``plan_mode``: always / only without IMU / off),
+    plan     z = alpha / (1 + s)           (``plan_mode``: always / only without IMU / off),
              R = sigma_plan^2 max(1, plan_corr_s / dt): the plan error is time-correlated
-    IMUs     z_i = a + b_i, R_i = sigma_i^2 + lsb^2/12.  Both in gate: their inverse-variance
-             combination (every tick) and their difference b1 - b2 (every ``imu_diff_decimation``
-             ticks); the two are uncorrelated, so this equals the sequential update of z1, z2.
-    encoder  z = (counts + 1/2) 2 pi R / N = (1 + s) x
-    tach     z = omega = (1 + t) v / R, R = (frac omega)^2 + abs^2, or (omega_min / 2)^2 at 0
-    strip j  z = s_j = x(t_edge) = x - v tau - a tau^2 / 2, tau = t - t_edge
-
-The encoder and tach models are bilinear; the updates include the exact second-order terms for a
-Gaussian prior (mean + P_xs, variance + P_xx P_ss + P_xs^2).  Without them the filter becomes
-inconsistent: the encoder resolves 0.15 mm while x itself is uncertain by s x (decimetres).
+    IMUs     z_i = alpha / (1 + s) + b_i, R_i = sigma_i^2 + lsb^2/12.  Both in gate: their
+             inverse-variance combination (every tick) and their difference b1 - b2 (every
+             ``imu_diff_decimation`` ticks); the two are uncorrelated, so this equals the
+             sequential update of z1 and z2.
+    encoder  z = (counts + 1/2) 2 pi R / N = xi
+    tach     z = omega = (1 + t) u / ((1 + s) R), R = (frac omega)^2 + abs^2, or
+             (omega_min / 2)^2 for a zero reading (|v| below the pulse timer's range)
+    strip j  z = s_j = x(t_edge) = (xi - u tau - alpha tau^2 / 2) / (1 + s), tau = t - t_edge
 
 Robustness:
 
@@ -38,9 +44,11 @@ Robustness:
   with the prediction, the acceleration covariance is inflated (as a jump at an unknown time
   inside the step) instead of rejecting them; a single source must disagree
   ``maneuver_confirm_steps`` ticks in a row;
-* wheel slip: when the EWMA of the tachometer innovation exceeds ``slip_enter`` of its standard
-  deviation, or ``slip_reject_run`` samples in a row are gated, the tach is marked as slipping;
-  it is not used until it has agreed again for ``slip_clear_steps`` ticks;
+* wheel slip: when the EWMA of the tachometer's normalised innovation exceeds ``slip_enter``, or
+  ``slip_reject_run`` samples in a row are gated, the tach is marked as slipping; it is not used
+  until it has agreed again for ``slip_clear_steps`` ticks (zero readings, |v| below the pulse
+  timer's range, only let the EWMA decay).  A tach "slipping" while the encoder is persistently
+  gated too counts as divergence, not slip;
 * dropouts: any sensor may be ``None``; the filter runs on what is left and reports in
   ``active_sources`` the sources that are present and healthy (not persistently gated, tach not
   slipping).  With ``tach_fusion="backup"`` the tach is fused only once the encoder has not been
@@ -50,7 +58,10 @@ Robustness:
   |x_pred - s_j| < k sqrt(var) and < ``strip_window_m``; each index is used once and indices only
   increase, so a strip may be missed but is never counted twice or invented;
 * divergence: ``"innovation"`` when at least min(``divergence_min_sources``, sources reporting)
-  sources have ``innovation_max_gated`` of their last ``innovation_window`` samples gated;
+  sources have ``innovation_max_gated`` of their last ``innovation_window`` samples gated, or
+  when the encoder has been reporting but rejected for ``position_source_timeout_s`` with no strip
+  confirming the filter meanwhile (a lone disagreeing encoder is isolated, not trusted, but not
+  ignored for ever);
   ``"no_position_source"`` when neither an accepted encoder sample nor a strip has fixed the
   position for ``position_source_timeout_s`` of moving time (|v| > ``still_speed_mps``).
   The flag follows the condition (it is not latched here; the safety chain latches).
@@ -79,7 +90,7 @@ from firmware.nav.types import (
 )
 
 N_STATES = 7
-STATE_NAMES = ("x", "v", "a", "b1", "b2", "s", "t")
+STATE_NAMES = ("x", "v", "a", "b1", "b2", "s", "t")  # of the true-frame ``state`` property
 
 _BIT = {name: 1 << i for i, name in enumerate(ALL_SOURCES)}
 _SOURCE_SETS = tuple(
@@ -104,7 +115,7 @@ _I_VV = _UT[1][1]
 
 
 class PoseEstimator:
-    """Gated joint Kalman filter over [x, v, a, b1, b2, s, t] (see module doc)."""
+    """Gated joint Kalman filter over [xi, u, alpha, b1, b2, s, t] (see module doc)."""
 
     def __init__(self, config: PoseEstimatorConfig | None = None) -> None:
         cfg = config if config is not None else PoseEstimatorConfig()
@@ -178,16 +189,20 @@ class PoseEstimator:
             cfg.encoder_scale_sigma**2,
             cfg.tach_scale_sigma**2,
         )
-        p = [0.0] * (N_STATES * (N_STATES + 1) // 2)
-        for i in range(N_STATES):
-            p[_UT[i][i]] = diag[i]
-        self._p = p
+        # the prior is given in the true frame; map it to the encoder frame (s = 0):
+        # d(xi, u, alpha) / d(x, v, a) = 1, d(xi, u, alpha) / ds = (x0, v0, a0)
+        g = np.eye(N_STATES)
+        g[0, 5], g[1, 5], g[2, 5] = cfg.x0_m, cfg.v0_mps, cfg.a0_mps2
+        full = g @ np.diag(diag) @ g.T
+        self._p = [float(full[i, j]) for i in range(N_STATES) for j in range(i, N_STATES)]
         self._t_ns: int | None = None
         self._win = [0, 0, 0, 0, 0]
         self._dsum = 0.0
         self._enc_gap = 0
         self._dn = 0
         self._acc_run = 0
+        self._man_ticks = 1
+        self._enc_bad_s = 0.0
         self._slipping = False
         self._t_coupled = False
         self._slip_ewma = 0.0
@@ -296,6 +311,7 @@ class PoseEstimator:
                 p06 += dt * p16 + h * p26
                 p16 += dt * p26
         # ---------------- acceleration sources: IMU innovations against the prior
+        ia = 1.0 / (1.0 + x5)  # encoder frame -> true frame
         zp = inputs.planned_accel_mps2
         use_plan = plan_always or (plan_fallback and no_imu)
         if use_plan:
@@ -304,83 +320,98 @@ class PoseEstimator:
             self._r_plan_tick = rp
         has1 = z1 is not None
         has2 = z2 is not None
+        hs = -x2 * ia * ia
+        sa = ia * ia * p22 + hs * hs * p55 + 2.0 * ia * hs * p25  # common to both IMUs
         if has1:
-            nu1 = z1 - x2 - x3
-            out1 = nu1 * nu1 > gate * (p22 + 2.0 * p23 + p33 + r1)
+            nu1 = z1 - x2 * ia - x3
+            out1 = nu1 * nu1 > gate * (sa + p33 + 2.0 * (ia * p23 + hs * p35) + r1)
         else:
             nu1 = 0.0
             out1 = True
         if has2:
-            nu2 = z2 - x2 - x4
-            out2 = nu2 * nu2 > gate * (p22 + 2.0 * p24 + p44 + r2)
+            nu2 = z2 - x2 * ia - x4
+            out2 = nu2 * nu2 > gate * (sa + p44 + 2.0 * (ia * p24 + hs * p45) + r2)
         else:
             nu2 = 0.0
             out2 = True
+        counts = inputs.encoder_counts
         # manoeuvre: sources agree with each other but not with the prediction
         if man_on and dt > 0.0:
-            nup = zp - x2 if use_plan else 0.0
+            nup = zp - x2 * ia if use_plan else 0.0
             if (
                 (has1 and out1)
                 or (has2 and out2)
                 or (use_plan and nup * nup > gate * (p22 + rp))
             ):
-                qm = self._maneuver(use_plan, has1, has2, nup, nu1, nu2, p22, p33, p34, p44)
+                # the encoder corroborates a single IMU when it disagrees with the prediction too
+                if counts is not None:
+                    y = (counts + enc_half) * m_per_count - x0
+                    enc_out = y * y > gate * (p00 + r_enc)
+                else:
+                    enc_out = False
+                qm = self._maneuver(
+                    use_plan, has1, has2, nup, nu1, nu2, p22, p33, p34, p44, enc_out
+                )
                 if qm > 0.0:
-                    # an acceleration jump of variance qm inside the last step, shaped like the
-                    # process noise: at the step start (piecewise model), or at an unknown uniform
-                    # time tau (continuous model: E[tau] = dt/2, E[tau^2] = dt^2/3, ...)
-                    dt2 = dt * dt
+                    # an acceleration jump of variance qm during the last n undetected steps
+                    # (T = n dt), shaped like the process noise: at the start of T (piecewise
+                    # model) or at an unknown uniform time tau in T (continuous model:
+                    # E[tau] = T/2, E[tau^2] = T^2/3, ...)
+                    tt = self._man_ticks * dt
+                    t2 = tt * tt
                     if self._piecewise:
-                        h = 0.5 * dt2
+                        h = 0.5 * t2
                         p00 += h * h * qm
-                        p01 += h * dt * qm
+                        p01 += h * tt * qm
                         p02 += h * qm
-                        p11 += dt2 * qm
-                        p12 += dt * qm
+                        p11 += t2 * qm
+                        p12 += tt * qm
                     else:
-                        p00 += dt2 * dt2 / 20.0 * qm
-                        p01 += dt2 * dt / 8.0 * qm
-                        p02 += dt2 / 6.0 * qm
-                        p11 += dt2 / 3.0 * qm
-                        p12 += 0.5 * dt * qm
+                        p00 += t2 * t2 / 20.0 * qm
+                        p01 += t2 * tt / 8.0 * qm
+                        p02 += t2 / 6.0 * qm
+                        p11 += t2 / 3.0 * qm
+                        p12 += 0.5 * tt * qm
                     p22 += qm
+                    sa = ia * ia * p22 + hs * hs * p55 + 2.0 * ia * hs * p25
                     if has1:
-                        out1 = nu1 * nu1 > gate * (p22 + 2.0 * p23 + p33 + r1)
+                        out1 = nu1 * nu1 > gate * (sa + p33 + 2.0 * (ia * p23 + hs * p35) + r1)
                     if has2:
-                        out2 = nu2 * nu2 > gate * (p22 + 2.0 * p24 + p44 + r2)
+                        out2 = nu2 * nu2 > gate * (sa + p44 + 2.0 * (ia * p24 + hs * p45) + r2)
             else:
                 self._acc_run = 0
 
         # ---------------- measurements, fixed order: plan, IMUs, encoder, tach
-        win0, win1, win2, win3, win4 = self._win
-        gated = self.gated
+        win = self._win
         bits = 0
         reporting = 0
         persistent = 0
         pos_fix = False
         if use_plan:
-            g0 = p02
-            g1 = p12
-            g2 = p22
-            g3 = p23
-            g4 = p24
-            g5 = p25
+            hs = -x2 * ia * ia
+            g0 = ia * p02 + hs * p05
+            g1 = ia * p12 + hs * p15
+            g2 = ia * p22 + hs * p25
+            g3 = ia * p23 + hs * p35
+            g4 = ia * p24 + hs * p45
+            g5 = ia * p25 + hs * p55
             if t_on:
-                g6 = p26
-            s = g2 + rp
-            y = zp - x2
+                g6 = ia * p26 + hs * p56
+            s = ia * g2 + hs * g5 + rp
+            y = zp - x2 * ia
             out = y * y > gate * s
             reporting += 1
-            if out or win0:
-                win0 = ((win0 << 1) | out) & mask
-                if win0.bit_count() >= max_g:
+            if out or win[0]:
+                w = ((win[0] << 1) | out) & mask
+                win[0] = w
+                if w.bit_count() >= max_g:
                     persistent += 1
                 else:
                     bits |= _B_PLAN
             else:
                 bits |= _B_PLAN
             if out:
-                gated[0] += 1
+                self.gated[0] += 1
             else:
                 inv = 1.0 / s
                 ky = y * inv
@@ -428,12 +459,15 @@ class PoseEstimator:
                     p56 -= k5 * g6
                     p66 -= k6 * g6
             # the IMU innovations moved with the plan update
+            ia = 1.0 / (1.0 + x5)
+            hs = -x2 * ia * ia
+            sa = ia * ia * p22 + hs * hs * p55 + 2.0 * ia * hs * p25
             if has1:
-                nu1 = z1 - x2 - x3
-                out1 = nu1 * nu1 > gate * (p22 + 2.0 * p23 + p33 + r1)
+                nu1 = z1 - x2 * ia - x3
+                out1 = nu1 * nu1 > gate * (sa + p33 + 2.0 * (ia * p23 + hs * p35) + r1)
             if has2:
-                nu2 = z2 - x2 - x4
-                out2 = nu2 * nu2 > gate * (p22 + 2.0 * p24 + p44 + r2)
+                nu2 = z2 - x2 * ia - x4
+                out2 = nu2 * nu2 > gate * (sa + p44 + 2.0 * (ia * p24 + hs * p45) + r2)
         # IMUs: each gated against the current state; if both pass, fuse their inverse-variance
         # combination every tick and their difference (which only sees b1 - b2) every
         # ``imu_diff_decimation`` ticks; the two are uncorrelated, so with decimation 1 this is
@@ -441,39 +475,42 @@ class PoseEstimator:
         if has1:
             out = out1
             reporting += 1
-            if out or win1:
-                win1 = ((win1 << 1) | out) & mask
-                if win1.bit_count() >= max_g:
+            if out or win[1]:
+                w = ((win[1] << 1) | out) & mask
+                win[1] = w
+                if w.bit_count() >= max_g:
                     persistent += 1
                 else:
                     bits |= _B_IMU1
             else:
                 bits |= _B_IMU1
             if out:
-                gated[1] += 1
+                self.gated[1] += 1
         if has2:
             out = out2
             reporting += 1
-            if out or win2:
-                win2 = ((win2 << 1) | out) & mask
-                if win2.bit_count() >= max_g:
+            if out or win[2]:
+                w = ((win[2] << 1) | out) & mask
+                win[2] = w
+                if w.bit_count() >= max_g:
                     persistent += 1
                 else:
                     bits |= _B_IMU2
             else:
                 bits |= _B_IMU2
             if out:
-                gated[2] += 1
+                self.gated[2] += 1
         if not (out1 or out2):
-            g0 = p02 + w1 * p03 + w2 * p04
-            g1 = p12 + w1 * p13 + w2 * p14
-            g2 = p22 + w1 * p23 + w2 * p24
-            g3 = p23 + w1 * p33 + w2 * p34
-            g4 = p24 + w1 * p34 + w2 * p44
-            g5 = p25 + w1 * p35 + w2 * p45
+            hs = -x2 * ia * ia
+            g0 = ia * p02 + w1 * p03 + w2 * p04 + hs * p05
+            g1 = ia * p12 + w1 * p13 + w2 * p14 + hs * p15
+            g2 = ia * p22 + w1 * p23 + w2 * p24 + hs * p25
+            g3 = ia * p23 + w1 * p33 + w2 * p34 + hs * p35
+            g4 = ia * p24 + w1 * p34 + w2 * p44 + hs * p45
+            g5 = ia * p25 + w1 * p35 + w2 * p45 + hs * p55
             if t_on:
-                g6 = p26 + w1 * p36 + w2 * p46
-            s = g2 + w1 * g3 + w2 * g4 + rw
+                g6 = ia * p26 + w1 * p36 + w2 * p46 + hs * p56
+            s = ia * g2 + w1 * g3 + w2 * g4 + hs * g5 + rw
             y = w1 * nu1 + w2 * nu2
             inv = 1.0 / s
             ky = y * inv
@@ -583,15 +620,16 @@ class PoseEstimator:
             self._dsum = dsum
             self._dn = dn
         elif not out1:
-            g0 = p02 + p03
-            g1 = p12 + p13
-            g2 = p22 + p23
-            g3 = p23 + p33
-            g4 = p24 + p34
-            g5 = p25 + p35
+            hs = -x2 * ia * ia
+            g0 = ia * p02 + p03 + hs * p05
+            g1 = ia * p12 + p13 + hs * p15
+            g2 = ia * p22 + p23 + hs * p25
+            g3 = ia * p23 + p33 + hs * p35
+            g4 = ia * p24 + p34 + hs * p45
+            g5 = ia * p25 + p35 + hs * p55
             if t_on:
-                g6 = p26 + p36
-            s = g2 + g3 + r1
+                g6 = ia * p26 + p36 + hs * p56
+            s = ia * g2 + g3 + hs * g5 + r1
             y = nu1
             inv = 1.0 / s
             ky = y * inv
@@ -639,15 +677,16 @@ class PoseEstimator:
                 p56 -= k5 * g6
                 p66 -= k6 * g6
         elif not out2:
-            g0 = p02 + p04
-            g1 = p12 + p14
-            g2 = p22 + p24
-            g3 = p23 + p34
-            g4 = p24 + p44
-            g5 = p25 + p45
+            hs = -x2 * ia * ia
+            g0 = ia * p02 + p04 + hs * p05
+            g1 = ia * p12 + p14 + hs * p15
+            g2 = ia * p22 + p24 + hs * p25
+            g3 = ia * p23 + p34 + hs * p35
+            g4 = ia * p24 + p44 + hs * p45
+            g5 = ia * p25 + p45 + hs * p55
             if t_on:
-                g6 = p26 + p46
-            s = g2 + g4 + r2
+                g6 = ia * p26 + p46 + hs * p56
+            s = ia * g2 + g4 + hs * g5 + r2
             y = nu2
             inv = 1.0 / s
             ky = y * inv
@@ -694,37 +733,38 @@ class PoseEstimator:
                 p46 -= k4 * g6
                 p56 -= k5 * g6
                 p66 -= k6 * g6
-        # absolute encoder, h = (1 + s) x with its second-order (bilinear) terms
-        counts = inputs.encoder_counts
+        # absolute encoder: h = xi, linear in the encoder frame
         enc_gap = self._enc_gap + 1  # ticks since the last fused encoder sample
         if counts is not None:
-            c = 1.0 + x5
-            d = x0
-            g0 = c * p00 + d * p05
-            g1 = c * p01 + d * p15
-            g2 = c * p02 + d * p25
-            g3 = c * p03 + d * p35
-            g4 = c * p04 + d * p45
-            g5 = c * p05 + d * p55
+            g0 = p00
+            g1 = p01
+            g2 = p02
+            g3 = p03
+            g4 = p04
+            g5 = p05
             if t_on:
-                g6 = c * p06 + d * p56
-            s = c * g0 + d * g5 + r_enc + p00 * p55 + p05 * p05
-            y = (counts + enc_half) * m_per_count - c * x0 - p05
+                g6 = p06
+            s = g0 + r_enc
+            y = (counts + enc_half) * m_per_count - x0
             out = y * y > gate * s
             reporting += 1
-            if out or win4:
-                win4 = ((win4 << 1) | out) & mask
-                if win4.bit_count() >= max_g:
+            if out or win[4]:
+                w = ((win[4] << 1) | out) & mask
+                win[4] = w
+                if w.bit_count() >= max_g:
                     persistent += 1
                 else:
                     bits |= _B_ENC
             else:
                 bits |= _B_ENC
             if out:
-                gated[4] += 1
+                self.gated[4] += 1
+                self._enc_bad_s += dt
             else:
                 pos_fix = True
                 enc_gap = 0
+                if self._enc_bad_s:
+                    self._enc_bad_s = 0.0
                 inv = 1.0 / s
                 ky = y * inv
                 x0 += g0 * ky
@@ -770,32 +810,36 @@ class PoseEstimator:
                     p46 -= k4 * g6
                     p56 -= k5 * g6
                     p66 -= k6 * g6
-        # tachometer, h = (1 + t) v / R; checked every tick, fused per ``tach_fusion``
+        # tachometer, h = (1 + t) u / ((1 + s) R); checked every tick, fused per ``tach_fusion``
         omega = inputs.wheel_omega_radps
         if omega is not None:
-            c = (1.0 + x6) * inv_r
-            d = x1 * inv_r
-            if -tach_min < omega < tach_min:
+            ia = 1.0 / (1.0 + x5)
+            d = x1 * ia * inv_r
+            c = (1.0 + x6) * ia * inv_r
+            e = -c * x1 * ia
+            zero = -tach_min < omega < tach_min  # pulse timer timed out: |v| < v_min
+            if zero:
                 r = tach_zero2
             else:
                 r = tach_frac2 * omega * omega + tach_abs2
+            s = c * c * p11 + 2.0 * c * e * p15 + e * e * p55 + d * d * p66 + r
             if t_on:
-                s = (c * c * p11 + 2.0 * c * d * p16 + d * d * p66 + r
-                     + (p11 * p66 + p16 * p16) * inv_r * inv_r)
-                y = omega - c * x1 - p16 * inv_r
-            else:  # p16 = 0 while the tach scale is decoupled
-                s = c * c * p11 + d * d * p66 + r + p11 * p66 * inv_r * inv_r
-                y = omega - c * x1
+                s += 2.0 * d * (c * p16 + e * p56)
+            y = omega - c * x1
             out = y * y > gate * s
             count_it = True
             if slip_on:
-                # EWMA of the innovation against its current standard deviation
-                ew = slip_keep * self._slip_ewma + slip_alpha * y
+                # EWMA of the normalised innovation; zero readings (|v| below the timer's range)
+                # carry no slip information and only let it decay
+                if zero:
+                    ew = slip_keep * self._slip_ewma
+                else:
+                    ew = slip_keep * self._slip_ewma + slip_alpha * y / math.sqrt(s)
                 self._slip_ewma = ew
                 if self._slipping:
                     count_it = False
                     self._slip_ok_run = 0 if out else self._slip_ok_run + 1
-                    if self._slip_ok_run >= slip_clear and ew * ew < slip_exit2 * s:
+                    if self._slip_ok_run >= slip_clear and ew * ew < slip_exit2:
                         self._slipping = False
                         self._slip_rej_run = 0
                     out = True
@@ -804,7 +848,7 @@ class PoseEstimator:
                         self._slip_rej_run += 1
                     elif self._slip_rej_run:
                         self._slip_rej_run = 0
-                    if ew * ew > slip_enter2 * s or self._slip_rej_run >= slip_run:
+                    if ew * ew > slip_enter2 or self._slip_rej_run >= slip_run:
                         self._slipping = True
                         self.slip_events += 1
                         self._slip_ok_run = 0
@@ -812,25 +856,31 @@ class PoseEstimator:
                         out = True
             if count_it:
                 reporting += 1
-                if out or win3:
-                    win3 = ((win3 << 1) | out) & mask
-                    if win3.bit_count() >= max_g:
+                if out or win[3]:
+                    w = ((win[3] << 1) | out) & mask
+                    win[3] = w
+                    if w.bit_count() >= max_g:
                         persistent += 1
                     else:
                         bits |= _B_TACH
                 else:
                     bits |= _B_TACH
+            elif win[4].bit_count() >= max_g:
+                # "slipping" while the encoder is rejected too: both wheels disagree with the
+                # filter, which is divergence rather than slip
+                reporting += 1
+                persistent += 1
             if out:
-                gated[3] += 1
+                self.gated[3] += 1
             elif tach_always or enc_gap >= tach_backup_after:
                 t_on = self._t_coupled = True
-                g0 = c * p01 + d * p06
-                g1 = c * p11 + d * p16
-                g2 = c * p12 + d * p26
-                g3 = c * p13 + d * p36
-                g4 = c * p14 + d * p46
-                g5 = c * p15 + d * p56
-                g6 = c * p16 + d * p66
+                g0 = c * p01 + e * p05 + d * p06
+                g1 = c * p11 + e * p15 + d * p16
+                g2 = c * p12 + e * p25 + d * p26
+                g3 = c * p13 + e * p35 + d * p36
+                g4 = c * p14 + e * p45 + d * p46
+                g5 = c * p15 + e * p55 + d * p56
+                g6 = c * p16 + e * p56 + d * p66
                 inv = 1.0 / s
                 ky = y * inv
                 x0 += g0 * ky
@@ -875,7 +925,6 @@ class PoseEstimator:
                 p55 -= k5 * g5
                 p56 -= k5 * g6
                 p66 -= k6 * g6
-        self._win = [win0, win1, win2, win3, win4]
         self._enc_gap = enc_gap
         self._x = [x0, x1, x2, x3, x4, x5, x6]
         self._p = [
@@ -886,10 +935,16 @@ class PoseEstimator:
         if inputs.strip_t_ns:
             if self._strips(t_ns, inputs.strip_t_ns):
                 pos_fix = True
-            x0, x1 = self._x[0], self._x[1]
-        if x0 - self._next_strip_x > strip_window:
-            self._declare_missed(x0, x1)
-        if x0 - self._last_strip_x < strip_active_m:
+            x0, x1, x2, x3, x4, x5, x6 = self._x
+            p = self._p
+            p00, p05, p11, p15, p55 = p[0], p[5], p[_I_VV], p[_UT[1][5]], p[_UT[5][5]]
+        # true frame: x = xi / (1 + s), v = u / (1 + s), a = alpha / (1 + s)
+        ia = 1.0 / (1.0 + x5)
+        pos = x0 * ia
+        vel = x1 * ia
+        if pos - self._next_strip_x > strip_window:
+            self._declare_missed(pos, vel)
+        if pos - self._last_strip_x < strip_active_m:
             bits |= _B_STRIPS
 
         # ---------------- divergence
@@ -897,21 +952,23 @@ class PoseEstimator:
             self._no_pos_s = 0.0
             reason = None
         else:
-            if x1 > still or x1 < -still:
+            if vel > still or vel < -still:
                 self._no_pos_s += dt
             reason = REASON_NO_POSITION if self._no_pos_s > timeout else None
-        if reason is None and persistent and persistent >= min(min_src, reporting):
+        if reason is None and (
+            (persistent and persistent >= min(min_src, reporting)) or self._enc_bad_s > timeout
+        ):
             reason = REASON_INNOVATION
         if self._slipping:
             bits &= ~_B_TACH
-        p = self._p
+        ia2 = ia * ia
         return PoseEstimate(
             t_ns,
-            x0,
-            x1,
-            self._x[2],
-            p[_I_XX],
-            p[_I_VV],
+            pos,
+            vel,
+            x2 * ia,
+            ia2 * (p00 - 2.0 * pos * p05 + pos * pos * p55),
+            ia2 * (p11 - 2.0 * vel * p15 + vel * vel * p55),
             self._strips_seen,
             self._strips_missed,
             reason is not None,
@@ -932,13 +989,16 @@ class PoseEstimator:
         p33: float,
         p34: float,
         p44: float,
+        enc_out: bool,
     ) -> float:
         """Decide whether out-of-gate acceleration innovations are a real manoeuvre.
 
         Returns the variance (m/s^2)^2 to add to the acceleration (0 = no manoeuvre): the
         inverse-variance combination of the sources must be outside the gate and, with two or more
         sources, the sources must agree with each other; a single IMU must persist for
-        ``maneuver_confirm_steps`` ticks (the plan alone never triggers one).
+        ``maneuver_confirm_steps`` ticks unless the encoder disagrees with the prediction too
+        (``enc_out``); the plan alone never triggers one.  ``self._man_ticks`` is set to the
+        number of ticks the disagreement lasted (the inflation spans them).
         """
         gate = self._gate
         r1, r2, rp = self._r_imu1, self._r_imu2, self._r_plan_tick
@@ -970,16 +1030,18 @@ class PoseEstimator:
         if nuc * nuc <= gate * (p22 + 1.0 / wsum):
             self._acc_run = 0
             return 0.0
+        self._acc_run += 1
+        n = self._acc_run
         if n_src >= 2:
             if not consistent:
                 return 0.0
         else:
             if has_plan:  # the plan alone is a weak prior, not evidence of a manoeuvre
                 return 0.0
-            self._acc_run += 1
-            if self._acc_run < self.config.maneuver_confirm_steps:
+            if n < self.config.maneuver_confirm_steps and not enc_out:
                 return 0.0
         self._acc_run = 0
+        self._man_ticks = n
         self.maneuvers += 1
         return nuc * nuc
 
@@ -1011,10 +1073,13 @@ class PoseEstimator:
         for ts in sorted(edges):
             xs = self._x
             tau = (t_ns - ts) * 1e-9
-            h = {0: 1.0, 1: -tau, 2: -0.5 * tau * tau}
-            x_edge = xs[0] - tau * xs[1] - 0.5 * tau * tau * xs[2]
+            ia = 1.0 / (1.0 + xs[5])
+            xi_edge = xs[0] - tau * xs[1] - 0.5 * tau * tau * xs[2]
+            x_edge = xi_edge * ia
+            h = {0: ia, 1: -tau * ia, 2: -0.5 * tau * tau * ia, 5: -x_edge * ia}
             var = self._quad(h)
-            r = self._strip_var0 + xs[1] * xs[1] * self._strip_tvar
+            v = xs[1] * ia
+            r = self._strip_var0 + v * v * self._strip_tvar
             j = round((x_edge - self._first_strip) / spacing)
             if j < self._next_j or j > self._last_strip_j:
                 self.rejected_strip_edges += 1  # already seen (duplicate edge) or off the track
@@ -1030,7 +1095,11 @@ class PoseEstimator:
             self._strips_seen += 1
             self._last_strip_x = s_j
             self.strip_log.append((ts, j))
+            self._enc_bad_s = 0.0  # a strip vindicates the filter against a disagreeing encoder
             used = True
+        self._t_coupled = self._t_coupled or any(
+            self._p[_UT[6][i]] != 0.0 for i in range(N_STATES - 1)
+        )
         return used
 
     def _quad(self, h: dict[int, float]) -> float:
@@ -1060,12 +1129,30 @@ class PoseEstimator:
 
     @property
     def state(self) -> np.ndarray:
-        """Copy of the state vector [x, v, a, b1, b2, s, t]."""
-        return np.array(self._x)
+        """True-frame state [x, v, a, b1, b2, s, t] (copy)."""
+        xs = self._x
+        ia = 1.0 / (1.0 + xs[5])
+        return np.array([xs[0] * ia, xs[1] * ia, xs[2] * ia, *xs[3:]])
 
     @property
     def covariance(self) -> np.ndarray:
-        """Copy of the 7x7 state covariance."""
+        """True-frame 7x7 covariance of ``state`` (first-order map from the encoder frame)."""
+        xs = self._x
+        ia = 1.0 / (1.0 + xs[5])
+        j = np.eye(N_STATES)
+        for i in range(3):
+            j[i, i] = ia
+            j[i, 5] = -xs[i] * ia * ia
+        return j @ self.raw_covariance @ j.T
+
+    @property
+    def raw_state(self) -> np.ndarray:
+        """Encoder-frame state [xi, u, alpha, b1, b2, s, t] as filtered (copy)."""
+        return np.array(self._x)
+
+    @property
+    def raw_covariance(self) -> np.ndarray:
+        """Encoder-frame 7x7 covariance as filtered (copy)."""
         p = self._p
         return np.array([[p[_UT[i][j]] for j in range(N_STATES)] for i in range(N_STATES)])
 

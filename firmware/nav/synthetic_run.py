@@ -15,13 +15,15 @@ Sensors, all sampled at ``rate_hz`` (100 Hz) on the tick grid t_k = k / rate_hz:
 * Tachometer on wheel A: period method; the period 2 pi / (PPR omega) gets 1 % noise and is
   quantised to the capture timer; a period longer than ``tach_timeout_s`` reads 0 rad/s.
 * Absolute encoder on wheel B: floor(N theta / 2 pi) total counts (multi-turn).
-  Both wheels have a seeded radius error (the firmware only knows the nominal radius).  The tach
-  and the encoder sit on different wheels, so a tach-wheel slip shows as a tach/encoder mismatch.
+  Both wheels have a seeded radius error, N(0, ``radius_error_sigma``) each, or the fixed
+  ``tach_radius_error`` / ``encoder_radius_error`` (the firmware only knows the nominal radius).
+  The tach and the encoder sit on different wheels, so a tach-wheel slip shows as a tach/encoder
+  mismatch.
 * Strips every 30.48 m (each placed with a seeded +-1 cm error the firmware does not know): one
-  edge time stamp (with jitter) per crossing, delivered at the first tick
-  at or after it; optional miss probability and spurious edges (Poisson in time).
-* ``slip``: during heavy acceleration (|a| > threshold) the tach wheel over-speeds by
-  ``slip_fraction`` (first-order onset and recovery).
+  edge time stamp (with jitter) per crossing, delivered at the first tick at or after it;
+  optional miss probability and spurious edges (Poisson in time).
+* ``slip``: while |a| > ``slip_accel_threshold_mps2`` (launch and braking) the tach wheel
+  over-speeds by ``slip_fraction`` (first-order onset and recovery).
 * ``drop``: sensors absent for the whole run; ``dropouts``: (sensor, start_s, end_s) windows.
   Sensor names: imu1, imu2, tach, encoder, strips.
 
@@ -66,6 +68,8 @@ class SyntheticRunConfig:
     attitude_wobble_rad: float = 0.003
     wheel_radius_m: float = 0.1
     radius_error_sigma: float = 0.002
+    encoder_radius_error: float | None = None  # fixed value instead of a seeded draw
+    tach_radius_error: float | None = None
     tach_noise_frac: float = 0.01
     tach_ppr: int = 20
     tach_timer_hz: float = 1e6
@@ -192,8 +196,14 @@ def generate_run(cfg: SyntheticRunConfig | None = None) -> SyntheticRun:
     thrust_gain = 1.0 + cfg.thrust_error_sigma * rng.standard_normal()
     brake_gain = 1.0 + cfg.brake_error_sigma * rng.standard_normal()
     bias = cfg.imu_bias_sigma_mps2 * rng.standard_normal(2)
-    r_tach = cfg.wheel_radius_m * (1.0 + cfg.radius_error_sigma * rng.standard_normal())
-    r_enc = cfg.wheel_radius_m * (1.0 + cfg.radius_error_sigma * rng.standard_normal())
+    e_tach = cfg.radius_error_sigma * rng.standard_normal()
+    e_enc = cfg.radius_error_sigma * rng.standard_normal()
+    if cfg.tach_radius_error is not None:
+        e_tach = cfg.tach_radius_error
+    if cfg.encoder_radius_error is not None:
+        e_enc = cfg.encoder_radius_error
+    r_tach = cfg.wheel_radius_m * (1.0 + e_tach)
+    r_enc = cfg.wheel_radius_m * (1.0 + e_enc)
 
     ts, xs, vs, as_ = _profile(cfg, thrust_gain, brake_gain)
     tp, _, _, ap = _profile(cfg, 1.0, 1.0)

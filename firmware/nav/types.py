@@ -126,7 +126,9 @@ class PoseEstimatorConfig:
 
     State: position x (m), velocity v (m/s), acceleration a (m/s^2), IMU1 and IMU2 biases (m/s^2),
     encoder-wheel scale error s (encoder position = (1 + s) x) and tach-wheel scale error t
-    (tach = (1 + t) v / R), both dimensionless.
+    (tach = (1 + t) v / R), both dimensionless.  (The filter itself carries x, v, a in the
+    encoder frame, multiplied by 1 + s; see ``firmware.nav.pose_ekf``.)  Noise figures are
+    standard deviations; ``*_rw`` are random-walk densities per sqrt(s).
     """
 
     wheel_radius_m: float = 0.1

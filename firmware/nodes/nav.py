@@ -37,7 +37,11 @@ class NavigationController(Node):
             "strip_spacing_m": float(c.get("strip_spacing_m", 30.48)),
             "track_length_m": float(c.get("track_length_m", 1250.0)),
         }
-        self.ours = PoseEstimator(PoseEstimatorConfig(**geometry))
+        # the encoder count reaches the filter over CAN, up to a frame time plus a tick old;
+        # its error is the speed times that timing uncertainty, not the 1/sqrt(12) count
+        # quantisation alone
+        self.ours = PoseEstimator(PoseEstimatorConfig(
+            **geometry, encoder_sigma_counts=float(c.get("encoder_sigma_counts", 20.0))))
         self.wheel_radius_m = geometry["wheel_radius_m"]
         self.counts_per_m = geometry["encoder_counts_per_rev"] / (2 * math.pi
                                                                  * self.wheel_radius_m)
@@ -63,6 +67,12 @@ class NavigationController(Node):
         self.subscribe("REAR_ODOMETRY", self._on_odometry)
         self.subscribe("REAR_STRIP", self._on_strip)
         self.subscribe("VC_STATE", self._on_vc_state)
+        # the vehicle's 100 Hz motor command and 50 Hz brake command tell the planned
+        # acceleration sooner than its 10 Hz state frame
+        self.subscribe("VC_MOTOR_CMD", self._on_motor_cmd)
+        self.subscribe("VC_BRAKE_CMD", self._on_brake_cmd)
+        self.motor_on = False
+        self.brake_level = 0
         self.probe_devices()
         super().setup()
 
@@ -96,6 +106,15 @@ class NavigationController(Node):
         age_us = (now_us - int(sig["t_us"])) % (1 << 32)
         self.strip_times.append(t_ns - age_us * 1000)
 
+    def _on_motor_cmd(self, sig: dict[str, Any], t_ns: int) -> None:
+        on = bool(sig["enable"]) and float(sig["torque_cmd_nm"]) > 0.0
+        if on and not self.motor_on and self.launch_t is None:
+            self.launch_t = t_ns
+        self.motor_on = on
+
+    def _on_brake_cmd(self, sig: dict[str, Any], t_ns: int) -> None:
+        self.brake_level = int(sig["brake_cmd"])
+
     def _on_vc_state(self, sig: dict[str, Any], t_ns: int) -> None:
         st = PodState(int(sig["state"])) if int(sig["state"]) in iter(PodState) else None
         if st is None:
@@ -106,12 +125,13 @@ class NavigationController(Node):
 
     # estimation ---------------------------------------------------------------------------
     def _planned_accel(self, t_ns: int) -> float:
-        st = self.vc_state
-        if st is PodState.ACCELERATING and self.launch_t is not None:
+        """The planned A-t curve as the vehicle is flying it: thrust while its motor command
+        is on, the braking deceleration while the brakes are commanded and the pod moves."""
+        moving = self.estimate is not None and self.estimate.velocity_mps > 0.1
+        if self.brake_level and moving:
+            return -self.plan.brake_decel_mps2 * (1.3 if self.brake_level == 2 else 1.0)
+        if self.motor_on and self.launch_t is not None:
             return self.plan.planned_accel((t_ns - self.launch_t) * 1e-9, False, False)
-        if st in (PodState.BRAKING, PodState.EMERGENCY_BRAKING):
-            return -self.plan.brake_decel_mps2 if self.estimate is None or \
-                self.estimate.velocity_mps > 0.1 else 0.0
         return 0.0
 
     def _inputs(self, t_ns: int) -> NavInputs:

@@ -10,5 +10,6 @@ expect:
   emergency: true
   reason: heartbeat_lost
   final_state: fault_latched
+  contactors_open: true
   max_detection_latency_s: 0.35
   max_brake_latency_s: 0.4

@@ -1,6 +1,8 @@
 name: nominal
 description: >
-  A clean run on the default 1250 m track: every node up, every sensor read, no faults.
+  A clean run on the default 1250 m track: arm, launch, accelerate at 4 m/s^2 to 25 m/s,
+  coast, brake at the braking point and stop before the planned stop point; every node up,
+  every sensor read, no faults.
 duration_s: 80
 seed: 1
 track:
@@ -8,6 +10,14 @@ track:
   strip_spacing_m: 30.48
 expect:
   emergency: false
+  final_state: stopped
+  min_track_end_margin_m: 50
+  contactors_open: false
   no_stale_samples: true
   no_node_crash: true
-  frames_seen: [HB_NAV, HB_FRONT, HB_REAR, HB_VEHICLE, HB_POWER, FRONT_ENV]
+  max_bus_load_pct: 40
+  frames_seen: [HB_NAV, HB_FRONT, HB_REAR, HB_VEHICLE, HB_POWER, HB_MC, FRONT_ENV,
+                FRONT_BRAKE_GAP, REAR_ODOMETRY, REAR_STRIP, REAR_IMU, REAR_IMU_QUAT,
+                REAR_PRESSURE, NAV_POSE, NAV_POSE_PAPER, NAV_ATTITUDE, NAV_STATUS, VC_STATE,
+                VC_MOTOR_CMD, VC_MC_POLL, VC_BRAKE_CMD, VC_CONTACTOR_CMD, MC_STATUS, MC_POWER,
+                BMS_PACK, BMS_CELL_STATS, BMS_TEMP, BMS_STATUS, BMS_CELL_V, BMS_LV, BASE_CMD]

@@ -11,4 +11,5 @@ expect:
   emergency: true
   reason: over_temperature
   final_state: fault_latched
+  contactors_open: true
   max_detection_latency_s: 15.0

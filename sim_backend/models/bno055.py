@@ -58,6 +58,9 @@ UART face (``connect_serial``)
 from __future__ import annotations
 
 import math
+from operator import itemgetter
+
+import numpy as np
 
 from hal.errors import NackError
 from sim_backend.device_model import RegDef, RegisterFileModel, UnexpectedAccess
@@ -69,6 +72,8 @@ TO_CONFIG_NS = 19_000_000
 FUSION_PERIOD_NS = 10_000_000  # 100 Hz fusion output [BNO-DS p31 Table 3-14]
 UART_GAP_NS = 30_000_000  # receiver resets after a 30 ms gap [§2.6]
 G = 9.80665
+_UNCHECKED = object()
+_ZEROS15 = [0.0] * 15
 
 OPR_CONFIG = 0x00
 FUSION_MODES = frozenset(range(0x08, 0x0D))
@@ -185,6 +190,10 @@ class Bno055Model(RegisterFileModel):
         self.mode_log: list[tuple[int, int]] = []  # (t_ns, OPR_MODE written)
         self._frozen = False
         self._sys_error: int | None = None
+        #: (page, addr, length) -> itemgetter over a burst checked once (None: per byte)
+        self._burst_getters: dict[tuple[int, int, int], object] = {}
+        self._noise_key: tuple | None = None
+        self._noise_scales: np.ndarray | None = None
         super().__init__(world, name, p)
         q = self.params
         self.noise_lia = float(q.get("noise_lia_mps2", 0.05))
@@ -308,7 +317,23 @@ class Bno055Model(RegisterFileModel):
         if self.page == 0 and addr <= OUTPUT_LAST and addr + length > OUTPUT_FIRST \
                 and self.switching():
             self.reads_during_switch += 1
-        return super().read_burst(addr, length)
+        self.refresh()
+        page = self.page
+        key = (page, addr, length)
+        getter = self._burst_getters.get(key, _UNCHECKED)
+        if getter is _UNCHECKED:
+            defs = self.page_defs[page]
+            addrs = range(addr, addr + length)
+            ok = length > 1 and all(
+                (d := defs.get(a)) is not None and d.readable for a in addrs)
+            getter = itemgetter(*addrs) if ok else None
+            self._burst_getters[key] = getter
+        if getter is None:  # one byte, or a range with a bad address (raises at it)
+            out = bytes(self.read_reg(addr + i) for i in range(length))
+        else:
+            out = bytes(getter(self.page_regs[page]))
+        self.access_log.append((self.t_ns, "r", addr, length))
+        return self.corrupt(out)
 
     def spi_transfer(self, tx: bytes) -> bytes:
         raise UnexpectedAccess(f"{self.name}: the BNO055 has no SPI interface")
@@ -377,6 +402,23 @@ class Bno055Model(RegisterFileModel):
         pitch = self.truth("pitch_deg", math.degrees(pod.pitch_rad))
         return heading, roll, pitch
 
+    def _noise15(self) -> list[float]:
+        """The 15 noise values of one output set, in the order the chip model draws them
+        (Euler x3, gravity x3, linear acceleration x3, gyro x3, magnetometer x3): one
+        vectorised draw, the same numbers as 15 scalar ``noise`` calls."""
+        scale = self.noise_scale
+        sig = (self.noise_eul, self.noise_grv, self.noise_lia, self.noise_gyr, self.noise_mag)
+        if scale == 0.0:
+            return _ZEROS15
+        if 0.0 in sig:  # a disabled term draws nothing: keep the scalar stream
+            return [self.noise(x) for x in sig for _ in range(3)]
+        key = (scale, sig)
+        if key != self._noise_key:
+            self._noise_key = key
+            self._noise_scales = np.repeat(np.array(sig, dtype=float) * scale, 3)
+        # scale * N(0, 1): what ``Generator.normal(0, scale)`` computes, bit for bit
+        return (self.rng.standard_normal(15) * self._noise_scales).tolist()
+
     def _generate(self, r: dict[int, int]) -> None:
         unit = self.page_regs[0][UNIT_SEL]
         acc_lsb = 1.0 / (G * 1e-3) if unit & 0x01 else 100.0
@@ -386,26 +428,30 @@ class Bno055Model(RegisterFileModel):
         fusion = mode in FUSION_MODES
 
         heading, roll, pitch = self._truth_attitude()
-        heading_n = (heading + self.noise(self.noise_eul)) % 360.0
-        roll_n = roll + self.noise(self.noise_eul)
-        pitch_n = pitch + self.noise(self.noise_eul)
-        h, rr, pp = (math.radians(v) for v in (heading_n, roll_n, pitch_n))
-        grav = (-G * math.sin(pp), G * math.sin(rr) * math.cos(pp), G * math.cos(rr) * math.cos(pp))
-        grav = tuple(g + self.noise(self.noise_grv) for g in grav)
+        z = self._noise15()
+        heading_n = (heading + z[0]) % 360.0
+        roll_n = roll + z[1]
+        pitch_n = pitch + z[2]
+        h, rr, pp = math.radians(heading_n), math.radians(roll_n), math.radians(pitch_n)
+        sin, cos = math.sin, math.cos
+        sr, cr, sp, cp = sin(rr), cos(rr), sin(pp), cos(pp)
+        grav = (-G * sp + z[3], G * sr * cp + z[4], G * cr * cp + z[5])
         lia_x = self.truth("linear_accel_x_mps2", self.world.pod.accel_mps2)
-        lia = tuple(v + b + self.noise(self.noise_lia)
-                    for v, b in zip((lia_x, 0.0, 0.0), self.bias_lia, strict=True))
-        acc = tuple(a + g for a, g in zip(lia, grav, strict=True))
-        gyr = tuple(self.noise(self.noise_gyr) for _ in range(3))
-        mag = _rotate_into_body(self.earth_field_ut, h, rr, pp)
-        mag = tuple(m + self.noise(self.noise_mag) for m in mag)
+        b0, b1, b2 = self.bias_lia
+        lia = (lia_x + b0 + z[6], 0.0 + b1 + z[7], 0.0 + b2 + z[8])
+        acc = (lia[0] + grav[0], lia[1] + grav[1], lia[2] + grav[2])
+        gyr = (z[9], z[10], z[11])
+        mx, my, mz = _rotate_into_body(self.earth_field_ut, h, rr, pp)
+        mag = (mx + z[12], my + z[13], mz + z[14])
         quat = euler_to_quaternion(h, rr, pp)
 
         def put(addr: int, values: tuple[float, ...], lsb: float, on: bool = True) -> None:
-            for i, v in enumerate(values):
-                raw = _s16(v, lsb) if on else 0
-                r[addr + 2 * i] = raw & 0xFF
-                r[addr + 2 * i + 1] = (raw >> 8) & 0xFF
+            for v in values:
+                raw = (-32768 if (q := round(v * lsb)) < -32768 else 32767 if q > 32767
+                       else q) if on else 0
+                r[addr] = raw & 0xFF
+                r[addr + 1] = (raw >> 8) & 0xFF
+                addr += 2
 
         put(0x08, acc, acc_lsb, mode in ACC_MODES)
         put(0x0E, mag, 16.0, mode in MAG_MODES)

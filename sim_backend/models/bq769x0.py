@@ -235,6 +235,8 @@ class Bq769x0Model(RegisterFileModel):
             raise ValueError(f"{name}: cell_inputs {self.cell_inputs} != {self.cells} cells")
         self._fixed = FixedCells(self.cells, 3.3, n_temps=v.ts)
         self._state_ready = False
+        self._conv_noise_key: tuple | None = None
+        self._conv_noise_sig = np.zeros(0)
         super().__init__(world, name, p)
         q = self.params
         self.crc = bool(q.get("crc", True))
@@ -340,13 +342,22 @@ class Bq769x0Model(RegisterFileModel):
     # time ----------------------------------------------------------------------------------
     def _advance(self, t_ns: int) -> None:
         """Run the scheduler, the coulomb counter and the current comparators up to t_ns."""
-        if t_ns <= self._last_ns:
+        last = self._last_ns
+        if t_ns <= last:
             return
         if self._frozen or self.shipped:
             self._last_ns = t_ns
             return
         sense_v = self.truth("current_a", float(self.source.current_a())) * self.rsense_ohm
-        t0 = self._last_ns
+        adc, cc = self._adc_next, self._cc_next
+        if (adc is None or adc > t_ns) and (cc is None or cc > t_ns):
+            # nothing due (the common case): only the coulomb counter and the comparators
+            if cc is not None:
+                self._cc_acc_vs += sense_v * (t_ns - last) * 1e-9
+            self._check_current(t_ns, sense_v)
+            self._last_ns = t_ns
+            return
+        t0 = last
         while True:
             due = [x for x in (self._adc_next, self._cc_next) if x is not None and x <= t_ns]
             if not due:
@@ -386,31 +397,64 @@ class Bq769x0Model(RegisterFileModel):
         cells = np.asarray(self.source.cell_voltages_v(), dtype=float).copy()
         if cells.shape != (self.cells,):
             raise ValueError(f"{self.name}: cell source gave {cells.shape}, want {self.cells}")
-        for i in range(self.cells):
-            cells[i] = self.truth(f"cell{i + 1}_v", cells[i])
+        if self.overrides:
+            for i in range(self.cells):
+                cells[i] = self.truth(f"cell{i + 1}_v", cells[i])
         return cells
 
     def _adc14(self, volts: float) -> int:
         counts = round((volts * 1e6 - self.true_offset_mv * 1e3) / self.true_gain_uv)
         return max(0, min(VC_MASK, counts))
 
+    def _conversion_noise(self, n_cells: int, n_ts: int) -> tuple[list[float], list[float]]:
+        """Noise of one conversion: ``n_cells`` cell-input draws then ``n_ts`` TS draws, in
+        one vectorised call (the same numbers as the scalar ``noise`` calls in that order)."""
+        scale = self.noise_scale
+        cell_s = self.cell_noise_v * scale
+        ts_s = self.ts_noise_counts * scale
+        if scale == 0.0:
+            return [0.0] * n_cells, [0.0] * n_ts
+        key = (n_cells, n_ts, cell_s, ts_s)
+        if key != self._conv_noise_key:
+            sig = ([cell_s] * n_cells if self.cell_noise_v != 0.0 else []) + (
+                [ts_s] * n_ts if self.ts_noise_counts != 0.0 else [])
+            self._conv_noise_key = key
+            self._conv_noise_sig = np.array(sig, dtype=float)
+        sig = self._conv_noise_sig
+        # scale * N(0, 1): what ``Generator.normal(0, scale)`` computes, bit for bit
+        z = (self.rng.standard_normal(len(sig)) * sig).tolist() if len(sig) else []
+        if self.cell_noise_v != 0.0:
+            cell_n, ts_n = z[:n_cells], z[n_cells:]
+        else:
+            cell_n, ts_n = [0.0] * n_cells, z
+        if self.ts_noise_counts == 0.0:
+            ts_n = [0.0] * n_ts
+        return cell_n, ts_n
+
     def _convert(self, t_conv: int) -> None:
         v = self.variant
+        regs = self.regs
         cells = self._cell_truth()
-        inputs = np.zeros(v.inputs)
+        inputs = [0.0] * v.inputs
+        cell_list = cells.tolist()
         for k, inp in enumerate(self.cell_inputs):
-            inputs[inp - 1] = cells[k]
+            inputs[inp - 1] = cell_list[k]
+        cell_noise, ts_noise = self._conversion_noise(v.inputs, v.ts)
         codes = []
+        off_uv = self.true_offset_mv * 1e3
+        gain = self.true_gain_uv
         for i in range(v.inputs):
-            code = self._adc14(inputs[i] + self.noise(self.cell_noise_v))
+            code = round(((inputs[i] + cell_noise[i]) * 1e6 - off_uv) / gain)
+            code = 0 if code < 0 else VC_MASK if code > VC_MASK else code
             codes.append(code)
-            self.regs[VC1_HI + 2 * i], self.regs[VC1_HI + 2 * i + 1] = code.to_bytes(2, "big")
+            regs[VC1_HI + 2 * i] = code >> 8
+            regs[VC1_HI + 2 * i + 1] = code & 0xFF
         pack = self.truth("pack_v", float(cells.sum()))
         bat = round((pack * 1e6 - self.bat_offset_cells * self.true_offset_mv * 1e3)
                     / (4 * self.true_gain_uv))
         bat = max(0, min(0xFFFF, bat))
-        self.regs[BAT_HI], self.regs[BAT_HI + 1] = bat.to_bytes(2, "big")
-        external = bool(self.regs[SYS_CTRL1] & TEMP_SEL)
+        regs[BAT_HI], regs[BAT_HI + 1] = bat >> 8, bat & 0xFF
+        external = bool(regs[SYS_CTRL1] & TEMP_SEL)
         temps = np.asarray(self.source.temperatures_c(), dtype=float) if external else None
         die = self.truth("die_c", float(getattr(self.world.env, self.die_source)))
         for i in range(v.ts):
@@ -419,32 +463,42 @@ class Bq769x0Model(RegisterFileModel):
                 code = self.temp_model.ntc_adc(self.truth(f"ts{i + 1}_c", world_t))
             else:
                 code = self.temp_model.die_adc(self.truth(f"ts{i + 1}_c", die))
-            code = max(0, min(0x3FFF, code + round(self.noise(self.ts_noise_counts))))
-            self.regs[TS1_HI + 2 * i], self.regs[TS1_HI + 2 * i + 1] = code.to_bytes(2, "big")
+            code = max(0, min(0x3FFF, code + round(ts_noise[i])))
+            regs[TS1_HI + 2 * i], regs[TS1_HI + 2 * i + 1] = code >> 8, code & 0xFF
         self.conversions += 1
         # OV / UV on the ADC codes of the inputs in use [bms_facts §1 trip encodings]
         used = [codes[i - 1] for i in self.cell_inputs]
-        ov_thr = 0x2008 | (self.regs[OV_TRIP] << 4)
-        uv_thr = 0x1000 | (self.regs[UV_TRIP] << 4)
+        ov_thr = 0x2008 | (regs[OV_TRIP] << 4)
+        uv_thr = 0x1000 | (regs[UV_TRIP] << 4)
         uv_floor = self._adc14(self.uv_ignore_below_v)
-        nodelay = bool(self.regs[SYS_CTRL2] & DELAY_DIS)
-        p3 = self.regs[PROTECT3]
+        nodelay = bool(regs[SYS_CTRL2] & DELAY_DIS)
+        p3 = regs[PROTECT3]
         self._timed("OV", any(c > ov_thr for c in used), t_conv,
                     0 if nodelay else OV_DELAY_S[(p3 >> 4) & 3] * 1_000_000_000, OV, CHG_ON)
         self._timed("UV", any(uv_floor <= c < uv_thr for c in used), t_conv,
                     0 if nodelay else UV_DELAY_S[(p3 >> 6) & 3] * 1_000_000_000, UV, DSG_ON)
 
     def _check_current(self, t_ns: int, sense_v: float) -> None:
-        p1, p2 = self.regs[PROTECT1], self.regs[PROTECT2]
+        regs = self.regs
+        since = self._since
+        ctrl2 = regs[SYS_CTRL2]
+        if not ctrl2 & DSG_ON:  # no discharge path: neither comparator can be over
+            since["SCD"] = None
+            since["OCD"] = None
+            return
+        p1, p2 = regs[PROTECT1], regs[PROTECT2]
         rsns = p1 >> 7
-        nodelay = bool(self.regs[SYS_CTRL2] & DELAY_DIS)
-        flowing = bool(self.regs[SYS_CTRL2] & DSG_ON)
-        scd_v = SCD_MV[rsns][p1 & 7] * 1e-3
-        ocd_v = OCD_MV[rsns][p2 & 0x0F] * 1e-3
-        self._timed("SCD", flowing and sense_v >= scd_v, t_ns,
-                    0 if nodelay else SCD_DELAY_US[(p1 >> 3) & 3] * 1000, SCD, DSG_ON)
-        self._timed("OCD", flowing and sense_v >= ocd_v, t_ns,
-                    0 if nodelay else OCD_DELAY_MS[(p2 >> 4) & 7] * 1_000_000, OCD, DSG_ON)
+        nodelay = bool(ctrl2 & DELAY_DIS)
+        if sense_v >= SCD_MV[rsns][p1 & 7] * 1e-3:
+            self._timed("SCD", True, t_ns,
+                        0 if nodelay else SCD_DELAY_US[(p1 >> 3) & 3] * 1000, SCD, DSG_ON)
+        else:
+            since["SCD"] = None
+        if sense_v >= OCD_MV[rsns][p2 & 0x0F] * 1e-3:
+            self._timed("OCD", True, t_ns,
+                        0 if nodelay else OCD_DELAY_MS[(p2 >> 4) & 7] * 1_000_000, OCD, DSG_ON)
+        else:
+            since["OCD"] = None
 
     def _timed(self, key: str, over: bool, t_ns: int, delay_ns: int, stat_bit: int,
                fet_bit: int) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 from drivers.optoncdt1700 import (
     BITS_PER_BYTE,
     DIGITAL_MAX_VALID,
+    SCALE,
     encode_value,
     mm_to_digital,
 )
@@ -164,24 +165,39 @@ class OptoNcdt1700Model(DeviceModel):
         in one go. Same bytes as the per-byte path (same noise stream, same rounding); plain
         Python because a tick holds only a handful of values."""
         two = 2 * self.byte_ns
+        t0 = self._t0
         k0 = self._k
-        n = 0
-        while self._t0 + int(round((k0 + n) * period_ns)) + two <= now:
-            n += 1
+        stamps: list[int] = []
+        while True:
+            t_k = t0 + int(round((k0 + len(stamps)) * period_ns))
+            if t_k + two > now:
+                break
+            stamps.append(t_k)
+        n = len(stamps)
         if n == 0:
             return
-        span = now - self._last_pump_ns
+        last_pump = self._last_pump_ns
+        span = now - last_pump
         last_truth = self._last_truth
         slope = truth_now - last_truth
         if self.noise_scale != 0.0 and self.noise_mm != 0.0:
             noise = self.rng.normal(0.0, self.noise_mm * self.noise_scale, n).tolist()
         else:
             noise = [0.0] * n
+        mr = self.measuring_range_mm
+        too_close, too_far = -0.01 * mr, 1.01 * mr
         out = bytearray(2 * n)
-        for j in range(n):
-            t_k = self._t0 + int(round((k0 + j) * period_ns))
-            frac = 1.0 if span <= 0 else min(max((t_k - self._last_pump_ns) / span, 0.0), 1.0)
-            d = self._digital(last_truth + slope * frac + noise[j])
+        for j, t_k in enumerate(stamps):
+            frac = 1.0 if span <= 0 else min(max((t_k - last_pump) / span, 0.0), 1.0)
+            x = last_truth + slope * frac + noise[j]
+            # ``_digital`` inline: error codes outside -1 %..101 % MR, else ``mm_to_digital``
+            if x < too_close:
+                d = CODE_TOO_CLOSE
+            elif x > too_far:
+                d = CODE_TOO_FAR
+            else:
+                d = round((x / mr + 0.01) / SCALE)
+                d = 0 if d < 0 else DIGITAL_MAX_VALID if d > DIGITAL_MAX_VALID else d
             out[2 * j] = 0x80 | (d >> 7)
             out[2 * j + 1] = d & 0x7F
         assert self.port is not None

@@ -98,11 +98,13 @@ class SubstepMotion:
         self._last = (t_ns, x1, v1)
         if t_ns <= t0 or x1 == x0:
             return
-        f = monotone_hermite(x0, v0, x1, v1, (t_ns - t0) * 1e-9)
         upward = x1 > x0
         lo, hi = (x0, x1) if upward else (x1, x0)
-        found = [(crossing_time(t0, t_ns, f, b, upward), b, tag)
-                 for b, tag in self.boundaries(lo, hi)]
+        crossed = list(self.boundaries(lo, hi))
+        if not crossed:
+            return  # nothing crossed in this sub-step: no interpolation needed
+        f = monotone_hermite(x0, v0, x1, v1, (t_ns - t0) * 1e-9)
+        found = [(crossing_time(t0, t_ns, f, b, upward), b, tag) for b, tag in crossed]
         found.sort(key=lambda c: (c[0], c[1]) if upward else (c[0], -c[1]))
         for t, b, tag in found:
             self.on_cross(t, b, tag, upward)
@@ -187,12 +189,18 @@ class TachometerModel(DeviceModel, SubstepMotion):
         return phase < self.duty
 
     def boundaries(self, lo: float, hi: float) -> Iterable[tuple[float, object]]:
-        k0 = math.floor(lo / self.pitch) - 1
-        k1 = math.floor(hi / self.pitch) + 1
+        pitch, duty = self.pitch, self.duty
+        k0 = math.floor(lo / pitch) - 1
+        k1 = math.floor(hi / pitch) + 1
+        out = []
         for k in range(k0, k1 + 1):
-            for b, rising in ((k * self.pitch, True), ((k + self.duty) * self.pitch, False)):
-                if lo < b <= hi:
-                    yield b, rising
+            b = k * pitch
+            if lo < b <= hi:
+                out.append((b, True))
+            b = (k + duty) * pitch
+            if lo < b <= hi:
+                out.append((b, False))
+        return out
 
     def on_cross(self, t_ns: int, boundary: float, tag: object, upward: bool) -> None:
         if self.line is None or self._frozen or self.faults.dead:
