@@ -119,7 +119,7 @@ def build_sim(seed: int, board_names: list[str] | None = None,
 
 def build_linux(board_file: str) -> Assembly:
     """One board's node(s) on the Linux backends (see hal/linux)."""
-    from hal.linux.build import build_board  # imported here: board-only dependencies
+    from boards.linux_build import build_board  # imported here: board-only dependencies
 
     boards = load_boards([board_file], "linux")
     return build_board(boards[0])

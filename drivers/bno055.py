@@ -599,7 +599,8 @@ class Bno055(Driver):
         elif sample.sys_status != (SYS_STATUS_FUSION if fusion else SYS_STATUS_NO_FUSION):
             suspect = True
         if fusion:
-            norm = math.sqrt(sum(c * c for c in sample.quaternion))
+            qw, qx, qy, qz = sample.quaternion
+            norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
             if abs(norm - 1.0) > self.quat_norm_tol:
                 suspect = True
         if suspect:

@@ -1,19 +1,195 @@
-"""``hil-run --backend linux``: one board's node(s) on the Linux backends."""
+"""``hil-run --backend linux --board FILE``: one board's node(s) on the Linux backends.
+
+Builds the board through the board loader (``boards.loader.build_linux``), sets the nodes
+up, tells systemd READY=1, and runs the scheduler on the monotonic clock until
+``--duration`` seconds have passed (default: forever) or SIGTERM/SIGINT arrives. The loop
+pings the systemd watchdog from its ``on_tick`` hook (``hal.linux.watchdog``), so a hung
+loop is killed and restarted by systemd (``deploy/pod-<board>.service``). A node that
+crashes ends the run with status 1: on a board that is a firmware crash, and systemd's
+``Restart=on-failure`` is the reset.
+
+Exit status: 0 after ``--duration`` or SIGTERM, 1 when a node crashed, 2 for a bad board
+file or missing hardware (one line, no traceback), 130 after SIGINT. With ``--out DIR`` a
+``summary.json`` (the ``nodes`` block as in the sim run, plus CAN, clock and watchdog
+figures) is written atomically into DIR at exit; DIR may already exist (a restarted service
+overwrites its last summary).
+
+Hybrid mode (design; the building block is ``hal.linux.can.open_can_bus``): a
+``--can socketcan:vcan0`` flag for ``--backend sim`` would keep the simulated physics and
+device models but give each node a ``LinuxCanBus`` on the real interface instead of its
+simulated controller; the flag is not wired into the sim run (see ``deploy/README.md``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+FOREVER_NS = 2**62
+
+
+class _StopLoop(BaseException):
+    """Raised from an ``on_tick`` hook to leave the loop at a tick boundary (a
+    BaseException, so the scheduler's per-node ``except Exception`` never takes it for a
+    node crash)."""
+
+
+def _node_block(node: Any, elapsed_ns: int) -> dict[str, Any]:
+    st = node.stats
+    return {"ticks": st.ticks, "overruns": st.overruns,
+            "tick_cost_us_p50": round(st.percentile_us(50), 2),
+            "tick_cost_us_p99": round(st.percentile_us(99), 2),
+            "load_pct": round(st.load_pct(elapsed_ns), 3),
+            "tx_frames": node.tx_frames, "tx_errors": node.tx_errors,
+            "rx_accepted": node.rx.accepted, "rx_dropped": dict(node.rx.dropped)}
+
+
+def build_linux_summary(asm: Any, elapsed_ns: int, wall_s: float, stopped_by: str,
+                        notifier: Any) -> dict[str, Any]:
+    board = asm.boards[0]
+    sensors: dict[str, Any] = {}
+    for n in asm.nodes:
+        sensors.update(n.sensor_health())
+    summary: dict[str, Any] = {
+        "backend": "linux",
+        "board": board.board,
+        "duration_s": round(elapsed_ns / 1e9, 3),
+        "wall_s": round(wall_s, 3),
+        "stopped_by": stopped_by,
+        "nodes": {n.name: _node_block(n, elapsed_ns) for n in asm.nodes},
+        "sensors": dict(sorted(sensors.items())),
+        "crashed": {n.name: n.crashed for n in asm.nodes if n.crashed},
+        "can": {name: bus.as_summary() for name, bus in asm.extras.get("can_buses", {}).items()
+                if hasattr(bus, "as_summary")},
+        "watchdog": {"notify_socket": bool(notifier.enabled), "pings": notifier.pings,
+                     "watchdog_usec": notifier.watchdog_usec},
+    }
+    clock_summary = getattr(asm.clock, "as_summary", None)
+    if clock_summary is not None:
+        summary["clock"] = clock_summary()
+    for n in asm.nodes:
+        extra = n.summary()
+        if extra:
+            summary.setdefault("node_detail", {})[n.name] = extra
+    return summary
+
+
+def write_summary(out: Path, summary: dict[str, Any]) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    final = out / "summary.json"
+    tmp = out / "summary.json.partial"
+    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True, default=str) + "\n")
+    os.replace(tmp, final)
+    return final
 
 
 def run_linux(args: argparse.Namespace) -> int:
+    from boards.loader import build_linux
+    from boards.schema import BoardFileError
     from firmware.cli.run import InputError
+    from firmware.runtime.scheduler import RateTableError, Scheduler
+    from hal.errors import DeviceNotFoundError, HalError
+    from hal.linux.watchdog import SystemdNotifier
+
+    duration = getattr(args, "duration", None)
+    if duration is not None and not (duration > 0 and math.isfinite(duration)):
+        raise InputError(f"--duration {duration}: must be a positive number of seconds")
+    out = Path(args.out) if getattr(args, "out", None) else None
+    if out is not None and out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
+    quiet = bool(getattr(args, "quiet", False))
 
     try:
-        import hal.linux.build  # noqa: F401
-    except ImportError:
-        raise InputError("the linux backend is not part of this build yet "
-                         "(hal/linux lands with the Linux-backend issue)") from None
-    from boards.loader import build_linux
+        asm = build_linux(args.board)
+    except BoardFileError as exc:
+        raise InputError(str(exc)) from None
+    except DeviceNotFoundError as exc:
+        raise InputError(str(exc)) from None
+    except HalError as exc:
+        raise InputError(f"hardware error: {exc}") from None
 
-    build_linux(args.board)
-    return 0
+    handles = asm.extras.get("handles")
+    stop: dict[str, str] = {}
+    previous: dict[int, Any] = {}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.setdefault("by", signal.Signals(signum).name)
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            previous[sig] = signal.signal(sig, on_signal)
+        except ValueError:  # not the main thread (embedded use): no signal handling
+            pass
+
+    def status() -> str:
+        return ", ".join(f"{n.name} ticks {n.stats.ticks} overruns {n.stats.overruns} "
+                         f"tx_err {n.tx_errors}" for n in asm.nodes)
+
+    notifier = SystemdNotifier(status_fn=status)
+    stopped_by = "duration" if duration is not None else "running"
+    wall0 = time.perf_counter()
+    t0 = asm.clock.now_ns()
+    try:
+        try:
+            for node in asm.nodes:
+                node.setup()
+            sched = Scheduler(asm.clock, asm.nodes, cost_ns=time.perf_counter_ns)
+        except RateTableError as exc:
+            raise InputError(str(exc)) from None
+
+        def check_stop(_t_ns: int) -> None:
+            if "by" in stop:
+                raise _StopLoop(stop["by"])
+            crashed = [n.name for n in asm.nodes if n.crashed]
+            if crashed:
+                stop["by"] = "crash"
+                raise _StopLoop("crash")
+
+        sched.on_tick.append(notifier.on_tick)
+        sched.on_tick.append(check_stop)
+        t0 = sched.t0_ns
+        names = ", ".join(n.name for n in asm.nodes)
+        notifier.ready(f"running {names} on {asm.boards[0].board}", t_ns=asm.clock.now_ns())
+        if not quiet:
+            span = f"{duration:g} s" if duration is not None else "until stopped"
+            print(f"hil-run: {asm.boards[0].board}: running {names} ({span})", flush=True)
+        t_end = t0 + int(round(duration * 1e9)) if duration is not None else FOREVER_NS
+        try:
+            sched.run_until(t_end)
+        except _StopLoop as s:
+            stopped_by = str(s)
+        except KeyboardInterrupt:
+            stopped_by = "SIGINT"
+        notifier.stopping(f"stopped ({stopped_by})")
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        elapsed = asm.clock.now_ns() - t0
+        wall = time.perf_counter() - wall0
+        try:
+            summary = build_linux_summary(asm, elapsed, wall, stopped_by, notifier)
+        finally:
+            notifier.close()
+            if handles is not None:
+                handles.close_all()
+    if out is not None:
+        path = write_summary(out, summary)
+        if not quiet:
+            print(f"summary: {path}")
+    if not quiet:
+        for name, n in summary["nodes"].items():
+            print(f"{name:8s} ticks {n['ticks']:7d}  overruns {n['overruns']:5d}  "
+                  f"p50 {n['tick_cost_us_p50']:8.1f} us  p99 {n['tick_cost_us_p99']:8.1f} us  "
+                  f"tx {n['tx_frames']} (errors {n['tx_errors']})")
+        print(f"stopped by {stopped_by}")
+    if summary["crashed"]:
+        for name, why in summary["crashed"].items():
+            print(f"hil-run: node {name} crashed: {why}")
+        return 1
+    return 130 if stopped_by == "SIGINT" else 0

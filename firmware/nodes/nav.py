@@ -195,18 +195,18 @@ class NavigationController(Node):
             "accel_mps2": self._clip(e.accel_mps2, -327.68, 327.67, 0.01),
             "valid": int(valid), "diverged": int(e.diverged),
             "counter": self._count("pose", 16)})
-        p = self.paper_estimate
-        if p is not None:
-            self.send("NAV_POSE_PAPER", {
-                "position_m": self._clip(p.position_m, 0.0, 16777.215, 0.001),
-                "velocity_mps": self._clip(p.velocity_mps, -327.68, 327.67, 0.01),
-                "accel_mps2": self._clip(p.accel_mps2, -327.68, 327.67, 0.01),
-                "counter": self._count("paper")})
 
     def _send_status(self, t_ns: int) -> None:
         e = self.estimate
         if e is None:
             return
+        p = self.paper_estimate
+        if p is not None:  # the paper's estimate, for comparison, at 10 Hz
+            self.send("NAV_POSE_PAPER", {
+                "position_m": self._clip(p.position_m, 0.0, 16777.215, 0.001),
+                "velocity_mps": self._clip(p.velocity_mps, -327.68, 327.67, 0.01),
+                "accel_mps2": self._clip(p.accel_mps2, -327.68, 327.67, 0.01),
+                "counter": self._count("paper")})
         sources = 0
         for name, bit in SOURCE_BITS.items():
             if name in e.active_sources:

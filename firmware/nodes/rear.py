@@ -73,10 +73,15 @@ class RearModule(Node):
         enc = self._fresh("encoder", t_ns)
         omega = getattr(tach, "omega_radps", 0.0) if tach is not None else 0.0
         counts = getattr(enc, "total_counts", 0) if enc is not None else 0
+        tach_health = self._health("tachometer", tach)
+        if tach is not None and getattr(tach, "bound", False) and tach_health == 0:
+            # no pulse since the last poll: the driver's value is an upper bound on the speed,
+            # not a measurement; say so instead of handing the estimator a number
+            tach_health = 1
         self.send("REAR_ODOMETRY", {
             "wheel_omega_radps": min(max(round(omega, 2), 0.0), 655.35),
             "encoder_counts": int(max(min(counts, 2**31 - 1), -(2**31))),
-            "tach_health": self._health("tachometer", tach),
+            "tach_health": tach_health,
             "encoder_health": self._health("encoder", enc),
             "counter": self._count("odo")})
 

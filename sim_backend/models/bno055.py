@@ -58,6 +58,7 @@ UART face (``connect_serial``)
 from __future__ import annotations
 
 import math
+import struct
 from operator import itemgetter
 
 import numpy as np
@@ -74,6 +75,8 @@ UART_GAP_NS = 30_000_000  # receiver resets after a 30 ms gap [§2.6]
 G = 9.80665
 _UNCHECKED = object()
 _ZEROS15 = [0.0] * 15
+_WORDS22 = struct.Struct("<22h")
+_OUTPUT_WORD_ADDRS = range(0x08, 0x08 + 44)
 
 OPR_CONFIG = 0x00
 FUSION_MODES = frozenset(range(0x08, 0x0D))
@@ -153,10 +156,11 @@ def _rotate_into_body(v: tuple[float, float, float], heading: float, roll: float
     ch, sh = math.cos(heading), math.sin(heading)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cr, sr = math.cos(roll), math.sin(roll)
-    r = ((ch * cp, ch * sp * sr - sh * cr, ch * sp * cr + sh * sr),
-         (sh * cp, sh * sp * sr + ch * cr, sh * sp * cr - ch * sr),
-         (-sp, cp * sr, cp * cr))
-    return tuple(sum(r[i][j] * v[i] for i in range(3)) for j in range(3))  # type: ignore
+    v0, v1, v2 = v
+    # column j of R dotted with v, summed in row order (as sum() over the rows did)
+    return ((ch * cp) * v0 + (sh * cp) * v1 + (-sp) * v2,
+            (ch * sp * sr - sh * cr) * v0 + (sh * sp * sr + ch * cr) * v1 + (cp * sr) * v2,
+            (ch * sp * cr + sh * sr) * v0 + (sh * sp * cr - ch * sr) * v1 + (cp * cr) * v2)
 
 
 def _s16(value: float, lsb: float) -> int:
@@ -385,15 +389,14 @@ class Bno055Model(RegisterFileModel):
         if self._calib_start_ns is None or self.t_ns < self._calib_start_ns:
             return 0
         elapsed = (self.t_ns - self._calib_start_ns) * 1e-9
-        levels = []
-        for k in ("sys", "gyr", "acc", "mag"):
-            ramp = self.calib_ramp_s[k] * self.calib_ramp_scale
-            level = 3 if ramp <= 0 else min(3, int(3 * elapsed / ramp))
-            if k == "mag" and self._mode not in MAG_MODES:
-                level = 0
-            levels.append(level)
-        s, g, a, m = levels
-        return (s << 6) | (g << 4) | (a << 2) | m
+        ramps, scale = self.calib_ramp_s, self.calib_ramp_scale
+
+        def level(k: str) -> int:
+            ramp = ramps[k] * scale
+            return 3 if ramp <= 0 else min(3, int(3 * elapsed / ramp))
+
+        m = level("mag") if self._mode in MAG_MODES else 0
+        return (level("sys") << 6) | (level("gyr") << 4) | (level("acc") << 2) | m
 
     def _truth_attitude(self) -> tuple[float, float, float]:
         pod = self.world.pod
@@ -445,22 +448,20 @@ class Bno055Model(RegisterFileModel):
         mag = (mx + z[12], my + z[13], mz + z[14])
         quat = euler_to_quaternion(h, rr, pp)
 
-        def put(addr: int, values: tuple[float, ...], lsb: float, on: bool = True) -> None:
-            for v in values:
-                raw = (-32768 if (q := round(v * lsb)) < -32768 else 32767 if q > 32767
-                       else q) if on else 0
-                r[addr] = raw & 0xFF
-                r[addr + 1] = (raw >> 8) & 0xFF
-                addr += 2
+        def q(values: tuple[float, ...], lsb: float, on: bool) -> list[int]:
+            if not on:
+                return [0] * len(values)
+            return [-32768 if (x := round(v * lsb)) < -32768 else 32767 if x > 32767 else x
+                    for v in values]
 
-        put(0x08, acc, acc_lsb, mode in ACC_MODES)
-        put(0x0E, mag, 16.0, mode in MAG_MODES)
-        put(0x14, gyr, gyr_lsb, mode in GYR_MODES)
         eul_pitch = -pitch_n if unit & 0x80 else pitch_n  # Android flips pitch (UNVERIFIED)
-        put(0x1A, (heading_n, roll_n, eul_pitch), eul_lsb, fusion)
-        put(0x20, quat, float(1 << 14), fusion)
-        put(0x28, lia, acc_lsb, fusion)
-        put(0x2E, grav, acc_lsb, fusion)
+        # the 22 little-endian words 0x08..0x33: ACC, MAG, GYR, EUL, QUA, LIA, GRV
+        words = (q(acc, acc_lsb, mode in ACC_MODES) + q(mag, 16.0, mode in MAG_MODES)
+                 + q(gyr, gyr_lsb, mode in GYR_MODES)
+                 + q((heading_n, roll_n, eul_pitch), eul_lsb, fusion)
+                 + q(quat, float(1 << 14), fusion) + q(lia, acc_lsb, fusion)
+                 + q(grav, acc_lsb, fusion))
+        r.update(zip(_OUTPUT_WORD_ADDRS, _WORDS22.pack(*words), strict=True))
         temp_c = self.truth("temperature_c", float(getattr(self.world.env, self.temp_source)))
         # degF: 1 LSB = 2 degF (UNVERIFIED, see the driver)
         temp_raw = round((temp_c * 9 / 5 + 32) / 2) if unit & 0x10 else round(temp_c)

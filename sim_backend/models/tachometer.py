@@ -36,13 +36,7 @@ def monotone_hermite(x0: float, v0: float, x1: float, v1: float,
     d = x1 - x0
     if d == 0.0 or dt_s <= 0.0:
         return lambda s: x1 if s >= 1.0 else x0
-    a = max(v0 * dt_s / d, 0.0)
-    b = max(v1 * dt_s / d, 0.0)
-    r = a * a + b * b
-    if r > 9.0:
-        tau = 3.0 / math.sqrt(r)
-        a, b = a * tau, b * tau
-    m0, m1 = a * d, b * d
+    m0, m1 = _hermite_tangents(x0, v0, x1, v1, dt_s)
 
     def f(s: float) -> float:
         s2 = s * s
@@ -51,6 +45,39 @@ def monotone_hermite(x0: float, v0: float, x1: float, v1: float,
                 + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * m1)
 
     return f
+
+
+def _hermite_tangents(x0: float, v0: float, x1: float, v1: float,
+                      dt_s: float) -> tuple[float, float]:
+    """Fritsch-Carlson limited end tangents of ``monotone_hermite`` (x1 != x0, dt_s > 0)."""
+    d = x1 - x0
+    a = max(v0 * dt_s / d, 0.0)
+    b = max(v1 * dt_s / d, 0.0)
+    r = a * a + b * b
+    if r > 9.0:
+        tau = 3.0 / math.sqrt(r)
+        a, b = a * tau, b * tau
+    return a * d, b * d
+
+
+def _hermite_crossing(t0_ns: int, t1_ns: int, x0: float, m0: float, x1: float, m1: float,
+                      boundary: float, upward: bool) -> int:
+    """``crossing_time`` over ``monotone_hermite``, with the curve evaluated inline (the
+    same arithmetic in the same order, so the same integer ns, without a call per step)."""
+    span = t1_ns - t0_ns
+    lo, hi = 0, span
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        s = mid / span
+        s2 = s * s
+        s3 = s2 * s
+        x = ((2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * m0
+             + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * m1)
+        if (x >= boundary) if upward else (x < boundary):
+            hi = mid
+        else:
+            lo = mid
+    return t0_ns + hi
 
 
 def crossing_time(t0_ns: int, t1_ns: int, f: Callable[[float], float], boundary: float,
@@ -103,8 +130,10 @@ class SubstepMotion:
         crossed = list(self.boundaries(lo, hi))
         if not crossed:
             return  # nothing crossed in this sub-step: no interpolation needed
-        f = monotone_hermite(x0, v0, x1, v1, (t_ns - t0) * 1e-9)
-        found = [(crossing_time(t0, t_ns, f, b, upward), b, tag) for b, tag in crossed]
+        # the curve of ``monotone_hermite`` (x1 != x0 and t_ns > t0 here), crossed inline
+        m0, m1 = _hermite_tangents(x0, v0, x1, v1, (t_ns - t0) * 1e-9)
+        found = [(_hermite_crossing(t0, t_ns, x0, m0, x1, m1, b, upward), b, tag)
+                 for b, tag in crossed]
         found.sort(key=lambda c: (c[0], c[1]) if upward else (c[0], -c[1]))
         for t, b, tag in found:
             self.on_cross(t, b, tag, upward)

@@ -15,9 +15,12 @@ from hal.regmap import PerByteCrc8Framing, _crc8_bitwise, crc8
 from sim_backend.device_model import RegDef, RegisterFileModel, UnexpectedAccess
 from sim_backend.models.bno055 import Bno055Model
 from sim_backend.models.bq769x0 import Bq76940Model
+from sim_backend.models.strip_sensor import StripSensorModel
 from sim_backend.models.tachometer import (
     SubstepMotion,
     TachometerModel,
+    _hermite_crossing,
+    _hermite_tangents,
     crossing_time,
     monotone_hermite,
 )
@@ -160,3 +163,49 @@ def _tach_edges(reference: bool) -> list[tuple[int, bool]]:
 def test_tachometer_edges_unchanged() -> None:
     fast, ref = _tach_edges(False), _tach_edges(True)
     assert len(fast) > 1000 and fast == ref
+
+
+def test_inline_hermite_crossing_matches_crossing_time() -> None:
+    rnd = np.random.default_rng(12)
+    for _ in range(3000):
+        x0 = float(rnd.uniform(-1e4, 1e4))
+        d = float(rnd.choice([1e-9, 1e-4, 0.05, 1.0])) * float(rnd.choice([-1.0, 1.0]))
+        x1 = x0 + d
+        v0, v1 = (float(v) for v in rnd.uniform(-2.0, 2.0, 2) * abs(d) / 1e-3)
+        t0 = int(rnd.integers(0, 10**9))
+        t1 = t0 + int(rnd.choice([1, 2, 1000, 1_000_000]))
+        f = monotone_hermite(x0, v0, x1, v1, (t1 - t0) * 1e-9)
+        m0, m1 = _hermite_tangents(x0, v0, x1, v1, (t1 - t0) * 1e-9)
+        up = x1 > x0
+        for q in rnd.uniform(0.0, 1.0, 3):
+            b = float(x0 + q * d)
+            assert _hermite_crossing(t0, t1, x0, m0, x1, m1, b, up) == crossing_time(
+                t0, t1, f, b, up)
+
+
+class _Pod:
+    def __init__(self, world: World) -> None:
+        self.pod = world.pod
+
+    def step(self, t_ns: int, dt_s: float) -> None:
+        t = t_ns * 1e-9
+        v = 40.0 * t if t < 3.0 else 120.0 - 45.0 * (t - 3.0)  # out and back past strips
+        self.pod.velocity_mps = v
+        self.pod.position_m += v * dt_s
+
+
+def _strip_edges(reference: bool) -> list[tuple[str, int, bool]]:
+    world = World(seed=8)
+    world.add_physics(_Pod(world))
+    world.track.missing_strips = {2}
+    model = StripSensorModel(world, "strips", {"jitter_ns": 20_000.0})
+    if reference:
+        model.step = _reference_step.__get__(model)  # type: ignore[method-assign]
+    lines = mount(model, "gpio", clock_now=lambda: world.t_ns)
+    world.advance_to(7_000_000_000)
+    return [(ln.name, e.t_ns, e.rising) for ln in lines for e in ln.read_edge_events()]
+
+
+def test_strip_edges_unchanged() -> None:
+    fast, ref = _strip_edges(False), _strip_edges(True)
+    assert len(fast) > 20 and fast == ref

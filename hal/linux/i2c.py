@@ -1,0 +1,157 @@
+"""I2C on Linux: i2c-dev ``I2C_RDWR`` through smbus2 (``reference/sensor_facts.md`` §11.4).
+
+One ``transfer`` is one ``I2C_RDWR`` ioctl: every message of it goes out with repeated
+starts and a single STOP at the end, which is what a register read (pointer write, repeated
+start, read) needs [LNX-i2c-dev.h], [BNO-DS p93]. The kernel takes at most 42 messages per
+ioctl (``I2C_RDWR_IOCTL_MAX_MSGS``) and 7-bit addresses only; both are checked here before
+anything reaches the bus.
+
+Errors (the adapter drivers' fault codes, Documentation/i2c/fault-codes):
+
+=====================  ===================================  ==========================
+errno                  meaning                              hal error
+=====================  ===================================  ==========================
+ENXIO, EREMOTEIO       address or data not acknowledged     ``NackError`` (no retry)
+EIO                    generic failure, often a NACK        retried, then ``NackError``
+ETIMEDOUT              bus stuck (clock stretched too long) retried, then ``BusTimeoutError``
+EAGAIN                 arbitration lost / adapter busy      retried, then ``BusTimeoutError``
+ENOENT, ENODEV, EBADF  adapter vanished                     ``DeviceNotFoundError``
+other                  (EOPNOTSUPP, EINVAL, ...)            ``I2cAdapterError``
+=====================  ===================================  ==========================
+
+Retries are bounded (``retries``, default 2: three attempts) and immediate: the i2c core has
+its own adapter timeout, so a retry is the only wait here, inside the kernel.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+from collections.abc import Callable
+from typing import Any
+
+from hal.errors import BusTimeoutError, DeviceNotFoundError, HalError, NackError
+from hal.i2c import I2cMsg
+
+#: ``I2C_RDWR_IOCTL_MAX_MSGS`` in include/uapi/linux/i2c-dev.h [LNX-i2c-dev.h]
+I2C_RDWR_MAX_MSGS = 42
+#: ``struct i2c_msg.len`` is a u16
+I2C_MSG_MAX_LEN = 0xFFFF
+
+RETRY_ERRNOS = frozenset({errno.EAGAIN, errno.EIO, errno.ETIMEDOUT})
+NACK_ERRNOS = frozenset({errno.ENXIO, errno.EREMOTEIO, errno.EIO})
+TIMEOUT_ERRNOS = frozenset({errno.ETIMEDOUT, errno.EAGAIN})
+GONE_ERRNOS = frozenset({errno.ENOENT, errno.ENODEV, errno.EBADF})
+
+
+class I2cAdapterError(HalError):
+    """The adapter refused the transfer for a reason that is neither a NACK nor a timeout."""
+
+
+def _errno_name(code: int | None) -> str:
+    return errno.errorcode.get(code or 0, str(code))
+
+
+def _default_smbus_factory(path: str) -> Any:
+    from smbus2 import SMBus
+
+    return SMBus(path)
+
+
+def _default_msg_module() -> Any:
+    from smbus2 import i2c_msg
+
+    return i2c_msg
+
+
+class LinuxI2cBus:
+    """An ``hal.I2cBus`` on ``/dev/i2c-N``.
+
+    ``smbus_factory(path)`` opens the adapter (smbus2 ``SMBus`` by default) and
+    ``msg_factory`` builds its messages (smbus2 ``i2c_msg``); tests pass fakes for both.
+    """
+
+    def __init__(self, name: str, device_path: str, retries: int = 2, *,
+                 smbus_factory: Callable[[str], Any] | None = None,
+                 msg_factory: Any = None) -> None:
+        if retries < 0:
+            raise ValueError("retries must be >= 0")
+        self.name = name
+        self.device_path = device_path
+        self.retries = int(retries)
+        self.transfers = 0
+        self.retried = 0
+        self.errors: dict[str, int] = {}
+        self._msg = msg_factory if msg_factory is not None else _default_msg_module()
+        factory = smbus_factory or _default_smbus_factory
+        try:
+            self._bus = factory(device_path)
+        except FileNotFoundError:
+            raise DeviceNotFoundError(
+                f"{name}: {device_path}: no such I2C adapter (i2c-dev loaded? overlay "
+                "applied?)") from None
+        except PermissionError:
+            raise DeviceNotFoundError(
+                f"{name}: {device_path}: permission denied (add the service user to the "
+                "i2c group)") from None
+        except OSError as exc:
+            if exc.errno in GONE_ERRNOS or exc.errno == errno.ENXIO:
+                raise DeviceNotFoundError(
+                    f"{name}: {device_path}: cannot open ({os.strerror(exc.errno or 0)})"
+                ) from None
+            raise I2cAdapterError(f"{name}: {device_path}: cannot open: {exc}") from None
+
+    def __repr__(self) -> str:
+        return f"LinuxI2cBus({self.name!r}, {self.device_path!r})"
+
+    # hal.I2cBus --------------------------------------------------------------------------
+    def transfer(self, msgs: list[I2cMsg]) -> list[bytes]:
+        if not msgs:
+            return []
+        if len(msgs) > I2C_RDWR_MAX_MSGS:
+            raise ValueError(f"{self.name}: {len(msgs)} messages in one transfer; I2C_RDWR "
+                             f"takes at most {I2C_RDWR_MAX_MSGS}")
+        for m in msgs:
+            if not 0 <= m.addr <= 0x7F:
+                raise ValueError(f"{self.name}: address 0x{m.addr:X} is not 7-bit "
+                                 "(i2c-dev has no 10-bit addressing here)")
+            n = m.length if m.read else len(m.data)
+            if n > I2C_MSG_MAX_LEN:
+                raise ValueError(f"{self.name}: message of {n} bytes exceeds {I2C_MSG_MAX_LEN}")
+        if self._bus is None:
+            raise DeviceNotFoundError(f"{self.name}: {self.device_path} is closed")
+        attempt = 0
+        while True:
+            built = [self._msg.read(m.addr, m.length) if m.read
+                     else self._msg.write(m.addr, m.data) for m in msgs]
+            try:
+                self._bus.i2c_rdwr(*built)
+            except OSError as exc:
+                code = exc.errno
+                if code in RETRY_ERRNOS and attempt < self.retries:
+                    attempt += 1
+                    self.retried += 1
+                    continue
+                raise self._map_error(code, msgs) from None
+            self.transfers += 1
+            return [bytes(b) for b, m in zip(built, msgs, strict=True) if m.read]
+
+    def _map_error(self, code: int | None, msgs: list[I2cMsg]) -> HalError:
+        name = _errno_name(code)
+        self.errors[name] = self.errors.get(name, 0) + 1
+        addr = msgs[0].addr
+        where = f"{self.name} ({self.device_path}) at 0x{addr:02X}"
+        if code in NACK_ERRNOS:
+            return NackError(f"{where}: no ACK ({name})")
+        if code in TIMEOUT_ERRNOS:
+            return BusTimeoutError(f"{where}: bus timeout ({name}) after "
+                                   f"{self.retries + 1} attempts")
+        if code in GONE_ERRNOS:
+            return DeviceNotFoundError(f"{where}: adapter gone ({name})")
+        return I2cAdapterError(f"{where}: transfer failed ({name}: "
+                               f"{os.strerror(code or 0)})")
+
+    def close(self) -> None:
+        bus, self._bus = self._bus, None
+        if bus is not None:
+            bus.close()
