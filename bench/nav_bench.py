@@ -359,8 +359,65 @@ def print_cost(sec: dict[str, Any]) -> None:
 
 
 # ---------------------------------------------------------------------- targets
+SIM_DROPS = {
+    "nominal": [],
+    "no_strips": [("sensor_dead", "rear.strips")],
+    "no_imu1": [("sensor_dead", "nav.bno055")],
+    "no_imu2": [("sensor_dead", "rear.bno055")],
+    "no_tach": [("sensor_dead", "rear.tachometer")],
+    "no_encoder": [("sensor_dead", "rear.encoder")],
+}
+
+
+def simulated_pod_section(duration_s: float) -> dict[str, Any]:
+    """The full simulated pod (``hil-run``'s nominal scenario, every node, the real drivers
+    on the device models, frames over the simulated CAN bus), with each position or
+    acceleration sensor dead from power-on in turn."""
+    from firmware.cli.run import SimRun
+    from firmware.scenario import FaultCfg, load_scenario
+
+    out: dict[str, Any] = {}
+    for name, drops in SIM_DROPS.items():
+        sc = load_scenario("nominal").model_copy(update={
+            "duration_s": duration_s,
+            "faults": [FaultCfg(at_s=0.0, kind=k, target=t) for k, t in drops]})
+        res = SimRun(sc).run()
+        s = res.summary
+        est = s.get("estimation", {})
+        out[name] = {
+            "ours": {"pos_rmse_m": est.get("position_rmse_m"),
+                     "max_pos_err_m": est.get("max_position_error_m"),
+                     "vel_rmse_mps": est.get("velocity_rmse_mps"),
+                     "accel_rmse_mps2": est.get("acceleration_rmse_mps2")},
+            "paper": {"pos_rmse_m": est.get("paper_method", {}).get("position_rmse_m"),
+                      "vel_rmse_mps": est.get("paper_method", {}).get("velocity_rmse_mps"),
+                      "accel_rmse_mps2": est.get("paper_method", {}).get(
+                          "acceleration_rmse_mps2")},
+            "strips_seen": est.get("strips_seen"), "strips_missed": est.get("strips_missed"),
+            "final_state": s.get("final_state"), "emergency": s.get("emergency", {}).get("reason"),
+            "wall_s": s["wall_s"],
+        }
+    return out
+
+
+def print_sim(sec: dict[str, Any]) -> None:
+    print("\n== simulated pod (hil-run nominal, one sensor dead at a time) ==")
+    print(f"{'variant':11s} {'ours pos RMSE':>13s} {'ours max':>9s} {'ours vel':>9s} "
+          f"{'paper pos':>10s} {'paper vel':>10s}  strips  final state / emergency")
+    for name, d in sec.items():
+        o, p = d["ours"], d["paper"]
+
+        def f(v: Any) -> str:
+            return "      -" if v is None else f"{v:7.3f}"
+        print(f"{name:11s} {f(o['pos_rmse_m']):>13s} {f(o['max_pos_err_m']):>9s} "
+              f"{f(o['vel_rmse_mps']):>9s} {f(p['pos_rmse_m']):>10s} {f(p['vel_rmse_mps']):>10s}"
+              f"  {d['strips_seen']}/{d['strips_missed']}  {d['final_state']} / {d['emergency']}")
+
+
 def targets_section(paper: dict[str, Any], full: dict[str, Any], cost: dict[str, Any]) -> dict:
     nominal = full["scenarios"]["nominal"]["ours"]
+    if "simulated_pod" in full:  # the real thing wins over the synthetic run
+        nominal = full["simulated_pod"]["nominal"]["ours"]
     checks = {
         "paper_accel_rmse_mps2": (paper["acceleration"]["ours_rmse"], "<="),
         "paper_velocity_rmse_mps": (paper["velocity"]["ours_rmse"], "<="),
@@ -388,6 +445,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--run-seeds", type=int, default=5)
     ap.add_argument("--timing-rounds", type=int, default=15)
     ap.add_argument("--out", type=Path, default=OUT_DIR / "nav.json")
+    ap.add_argument("--sim-duration", type=float, default=80.0,
+                    help="seconds of the simulated-pod runs (0 skips them)")
     args = ap.parse_args(argv)
 
     t0 = time.perf_counter()
@@ -395,6 +454,9 @@ def main(argv: list[str] | None = None) -> int:
     print_paper(paper)
     full = full_run_section(args.run_seeds)
     print_full(full)
+    if args.sim_duration > 0:
+        full["simulated_pod"] = simulated_pod_section(args.sim_duration)
+        print_sim(full["simulated_pod"])
     cost = step_cost_section(args.timing_rounds)
     print_cost(cost)
     targets = targets_section(paper, full, cost)

@@ -29,7 +29,7 @@ def strip_wall(summary: dict) -> dict:
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("runs") / "r1"
-    r = hil("--duration", "3", "--out", str(out))
+    r = hil("--scenario", "smoke", "--duration", "3", "--out", str(out))
     assert r.returncode == 0, r.stdout + r.stderr
     assert "CAN  frames" in r.stdout and "front.bmp280" in r.stdout
     return out
@@ -67,14 +67,16 @@ def test_same_seed_same_bytes(tmp_path: Path) -> None:
     outs = []
     for i in range(2):
         out = tmp_path / f"d{i}"
-        assert hil("--duration", "2", "--seed", "7", "--out", str(out), "--quiet").returncode == 0
+        assert hil("--scenario", "smoke", "--duration", "2", "--seed", "7", "--out", str(out),
+                   "--quiet").returncode == 0
         outs.append(out)
     a, b = (o / "can.blf" for o in outs)
     assert a.read_bytes() == b.read_bytes()
     sa, sb = (strip_wall(json.loads((o / "summary.json").read_text())) for o in outs)
     assert sa == sb
     other = tmp_path / "d2"
-    assert hil("--duration", "2", "--seed", "8", "--out", str(other), "--quiet").returncode == 0
+    assert hil("--scenario", "smoke", "--duration", "2", "--seed", "8", "--out", str(other),
+               "--quiet").returncode == 0
     assert (other / "can.blf").read_bytes() != a.read_bytes()
 
 

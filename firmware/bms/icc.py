@@ -197,10 +197,6 @@ class IccConfig:
     baseline_max_alpha: float = 0.05
     cusum_k: float = 1.0
     cusum_h: float = 10.0
-    #: while the CUSUM is above this fraction of cusum_h the cell's baseline and model
-    #: hold still, for at most suspect_hold_s
-    suspect_fraction: float = 0.2
-    suspect_hold_s: float = 2.0
     #: a sample whose current moved more than this since the previous one does not
     #: advance the sustain counter (voltage/current skew at a current step)
     slew_guard_a: float = 60.0
@@ -278,8 +274,6 @@ class IccDetector:
         # the baseline's own noise: var(r - baseline) = var(r) (1 + a / (2 - a))
         a_max = cfg.baseline_max_alpha
         self._hp_scale = float(np.sqrt(1.0 + a_max / (2.0 - a_max)))
-        self._suspect_s = np.zeros(n)
-        self._hold = np.zeros(n, dtype=bool)
         self._arm_p = (cfg.arm_load_std_v / cfg.noise_floor_v) ** 2
         self.residual_armed = False
         self._hp = np.zeros(n)
@@ -363,18 +357,11 @@ class IccDetector:
         elif armed and not slew:
             self._cusum = np.maximum(0.0, self._cusum - hp - cfg.cusum_k)
         self._hp = hp
-        # a cell whose CUSUM is rising is "suspect": its baseline (and its RLS model, see
-        # _residual_step) hold still, so a real step is not absorbed before it is
-        # flagged; the hold is time-limited so a slow drift cannot lock a cell in
-        suspect = self._cusum > cfg.suspect_fraction * cfg.cusum_h
-        self._suspect_s = np.where(suspect, self._suspect_s + dt_s, 0.0)
-        self._hold = suspect & (self._suspect_s <= cfg.suspect_hold_s)
         # the baseline averages at least ~2/baseline_max_alpha samples, so at the slow
         # rest rate a few noisy samples cannot shift it
         alpha = min(1.0 - float(np.exp(-dt_s / cfg.baseline_tau_s)), cfg.baseline_max_alpha)
         if armed:
-            step = alpha * np.clip(r - self._baseline, -3.0 * sigma, 3.0 * sigma)
-            self._baseline += np.where(self._hold, 0.0, step)
+            self._baseline += alpha * np.clip(r - self._baseline, -3.0 * sigma, 3.0 * sigma)
         else:
             self._baseline = r.copy()
 
@@ -390,15 +377,18 @@ class IccDetector:
         r = dev - phi @ self._theta  # a-priori residual per cell
         sigma = np.sqrt(self._sigma2 * (1.0 + gain_den))
         self._z = r / sigma
-        self._cusum_step(r, sigma, dt_s, abs(current_a - self._i_prev) > cfg.slew_guard_a)
+        # the test uses the residual relative to the cross-cell median residual: what all
+        # cells share (the median reference itself moving when the spread of the cells
+        # changes at a current step) is not a cell fault
+        r_cell = r - float(np.median(r))
+        self._cusum_step(r_cell, sigma, dt_s, abs(current_a - self._i_prev) > cfg.slew_guard_a)
         # learning: a Kalman filter over theta with a random-walk model (the intercept
         # may wander as cells' SOC drift apart, the load terms barely), fed a clipped
         # (Huber) residual so one outlier cannot drag the model. Unlike exponential
         # forgetting this does not forget the load terms during a long rest. A fault step
         # is absorbed only slowly (the intercept gain is small once learnt).
         k = p_phi / (1.0 + gain_den)
-        r_learn = np.where(self._hold, 0.0, np.clip(r, -3.0 * sigma, 3.0 * sigma))
-        self._theta += k[:, None] * r_learn[None, :]
+        self._theta += k[:, None] * np.clip(r, -3.0 * sigma, 3.0 * sigma)[None, :]
         # symmetric by construction (outer product of one vector with itself)
         self._p = p - np.outer(p_phi, p_phi) / (1.0 + gain_den) + self._q_theta * dt_s
         if not self.residual_armed:

@@ -70,13 +70,21 @@ class RearModule(Node):
 
     def _send_odometry(self, t_ns: int) -> None:
         tach = self._fresh("tachometer", t_ns)
+        drv = self.devices.get("tachometer")
+        if tach is None and drv is not None and drv.health.code == 0 and \
+                drv.latest is not None and drv.latest.omega_radps == 0.0:
+            # the wheel stands still: no pulse is the measurement, and it stays valid until
+            # the next pulse (the driver reports the standstill once, after its timeout)
+            tach = drv.latest
         enc = self._fresh("encoder", t_ns)
         omega = getattr(tach, "omega_radps", 0.0) if tach is not None else 0.0
         counts = getattr(enc, "total_counts", 0) if enc is not None else 0
         tach_health = self._health("tachometer", tach)
-        if tach is not None and getattr(tach, "bound", False) and tach_health == 0:
-            # no pulse since the last poll: the driver's value is an upper bound on the speed,
-            # not a measurement; say so instead of handing the estimator a number
+        if tach is not None and getattr(tach, "bound", False) and omega > 0.0 and \
+                tach_health == 0:
+            # no pulse since the last poll: the driver's value is an upper bound on a falling
+            # speed, not a measurement; say so instead of handing the estimator a number
+            # (a standstill after the timeout is a measurement: 0)
             tach_health = 1
         self.send("REAR_ODOMETRY", {
             "wheel_omega_radps": min(max(round(omega, 2), 0.0), 655.35),

@@ -325,11 +325,32 @@ class LinuxCanBus(can.BusABC):
                                   errno.ENOBUFS)
         return exc
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """The next frame that passes the filters, or None once ``timeout`` is over.
+
+        Unlike ``BusABC.recv``, a frame the filters reject never ends the call early: with
+        ``timeout=0`` it drains rejected frames until one passes or nothing is queued (a
+        node's non-blocking drain must not stop at the first unsubscribed frame when the
+        wrapped bus filters in software, as the virtual bus does).
+        """
+        deadline = None if timeout is None else time.monotonic() + max(0.0, timeout)
+        while True:
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            msg, already_filtered = self._recv_internal(left)
+            if msg is not None:
+                if already_filtered or self._matches_filters(msg):
+                    return msg
+                continue
+            if deadline is not None and time.monotonic() >= deadline:
+                return None
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if self.bus_off:
             self._try_restart()
         try:
-            msg = self._inner.recv(timeout)
+            # the wrapped bus's own receive step: it reports whether it filtered already
+            # (SocketCAN kernel filters) and leaves software filtering to ``recv`` above
+            msg, already_filtered = self._inner._recv_internal(timeout)
         except can.CanOperationError as exc:
             self.counters.rx_errors += 1
             if exc.error_code in LINK_DOWN_ERRNOS:
@@ -337,6 +358,12 @@ class LinuxCanBus(can.BusABC):
                     f"interface down ({errno.errorcode.get(exc.error_code or 0, '?')})")
                 raise CanBusOffError(f"{self.channel}: bus-off: {exc}", exc.error_code) from exc
             raise
+        except OSError as exc:
+            self.counters.rx_errors += 1
+            if exc.errno in LINK_DOWN_ERRNOS:
+                self._enter_bus_off("interface down")
+                raise CanBusOffError(f"{self.channel}: bus-off: {exc}", exc.errno) from exc
+            raise can.CanOperationError(str(exc), exc.errno) from exc
         if msg is None:
             return None, True
         if self.timestamps == "monotonic" and msg.timestamp:
@@ -344,10 +371,12 @@ class LinuxCanBus(can.BusABC):
             msg.timestamp = (self._mono_ns() - age_ns) / 1e9
         if msg.is_error_frame:
             self._on_error_frame(msg)
-        else:
-            self.counters.rx_frames += 1
-            if self.bus_off:
-                self._recovered("frame received")
+            return msg, True  # error frames are not subject to the ID filters
+        if not already_filtered and self._filters and not self._matches_filters(msg):
+            return msg, False  # rejected by ``recv``; not counted as received
+        self.counters.rx_frames += 1
+        if self.bus_off:
+            self._recovered("frame received")
         return msg, True
 
     def _on_error_frame(self, msg: can.Message) -> None:
