@@ -153,8 +153,7 @@ class NavigationController(Node):
                 # it was received, and it is used now: carry it forward over that age with
                 # the wheel speed, so a moving pod's encoder is not read as lagging
                 age_s = (t_ns - t_rx) * 1e-9 + self.frame_time_s
-                v = omega * self.wheel_radius_m if omega is not None else (
-                    self.estimate.velocity_mps if self.estimate is not None else 0.0)
+                v = self.estimate.velocity_mps if self.estimate is not None else 0.0
                 counts = int(round(int(sig["encoder_counts"]) + v * age_s * self.counts_per_m))
         strips = tuple(self.strip_times)
         self.strip_times.clear()

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware.bms.icc import IccDetector
 from firmware.bms.soc_dekf import SocDekf
 from firmware.runtime.node import Node, Task
 
@@ -38,6 +39,10 @@ class PowerNode(Node):
         self.cell_t_ns = np.zeros(len(self.monitors), dtype=np.int64)
         self.cell_temps = np.full(len(self.monitors) * 3, np.nan)
         self.soc_filter = SocDekf(self.hv_cells, initial_soc=0.5)
+        self.icc = IccDetector(self.hv_cells)
+        self.icc_due_ns = 0
+        self.icc_last_ns: int | None = None
+        self.icc_flag_methods: dict[int, str] = {}
         self.soc_initialised = False
         self.lv_soc_filter = SocDekf(4, initial_soc=0.5)
         self.lv_initialised = False
@@ -138,6 +143,7 @@ class PowerNode(Node):
         if vmax > self.cell_ov_v or vmin < self.cell_uv_v:
             idx = int(np.argmax(v)) if vmax > self.cell_ov_v else int(np.argmin(v))
             self._fault("LIMIT", idx, t_ns, "cell_voltage_limit")
+        self._run_icc(v, t_ns)
         # SOC: start from the rest voltages, then the dual EKF every cycle
         if not self.soc_initialised:
             self.soc_filter.init_from_rest_voltages(v)
@@ -155,6 +161,27 @@ class PowerNode(Node):
                 self.lv_initialised = True
             else:
                 self.lv_soc_filter.step(lvv, float(lv.current_a or 0.0), 0.25)
+
+    def _run_icc(self, v: np.ndarray, t_ns: int) -> None:
+        """Cell-fault detection at the rate the motion context asks for (1..4 Hz: the BQ
+        ADC cycle is the ceiling); a flagged cell is an emergency with its index."""
+        self.icc.update_context(self.context["rpm"], self.context["velocity_mps"],
+                                self.context["accel_mps2"])
+        if t_ns < self.icc_due_ns:
+            return
+        dt = 0.25 if self.icc_last_ns is None else (t_ns - self.icc_last_ns) * 1e-9
+        self.icc_last_ns = t_ns
+        self.icc_due_ns = t_ns + int(self.icc.sample_period_s * 1e9) - 1_000_000
+        res = self.icc.update(v, self.current_a, dt)
+        finite = res.icc[np.isfinite(res.icc)]
+        if finite.size:
+            self.icc_min = float(finite.min())
+        for f in res.new_flags:
+            self.icc_flag_methods[f.cell] = f.method
+            self.flagged_cell = f.cell if self.flagged_cell == 255 else self.flagged_cell
+            bit = "ICC" if f.method == "icc" or f.method.startswith("res") else "LIMIT"
+            reason = "cell_internal_short" if bit == "ICC" else "cell_voltage_limit"
+            self._fault(bit, f.cell, t_ns, reason)
 
     def _drive_contactor(self, t_ns: int) -> None:
         k = self.devices.get("hv_contactor")
@@ -239,6 +266,7 @@ class PowerNode(Node):
 
     def summary(self) -> dict[str, Any]:
         return {"fault_bits": self.fault_bits, "flagged_cell": self.flagged_cell,
+                "flag_methods": {str(k): v for k, v in self.icc_flag_methods.items()},
                 "balancing_cells_max": self.balancing_max,
                 "min_cell_v": round(self.min_cell_seen, 4),
                 "max_cell_v": round(self.max_cell_seen, 4),

@@ -72,9 +72,11 @@ class RearModule(Node):
         tach = self._fresh("tachometer", t_ns)
         drv = self.devices.get("tachometer")
         if tach is None and drv is not None and drv.health.code == 0 and \
-                drv.latest is not None and drv.latest.omega_radps == 0.0:
+                drv.latest is not None and drv.latest.omega_radps == 0.0 and \
+                getattr(drv, "pulses", None) == drv.latest.pulses:
             # the wheel stands still: no pulse is the measurement, and it stays valid until
-            # the next pulse (the driver reports the standstill once, after its timeout)
+            # the next pulse (the driver reports the standstill once, after its timeout);
+            # from the first new pulse on, the speed is unknown until a period is measured
             tach = drv.latest
         enc = self._fresh("encoder", t_ns)
         omega = getattr(tach, "omega_radps", 0.0) if tach is not None else 0.0

@@ -1,0 +1,15 @@
+name: cell_internal_short
+description: >
+  A 1 ohm internal short appears on HV cell 40 during the acceleration; the power node's
+  cell-fault detector flags it and sends its emergency frame with the cell index; the pod
+  brakes, stops and opens the HV contactors.
+duration_s: 45
+seed: 4
+faults:
+  - {at_s: 5.0, kind: cell_internal_short, target: "hv:40", params: {resistance_ohm: 1.0}}
+expect:
+  emergency: true
+  reason: cell_internal_short
+  final_state: fault_latched
+  contactors_open: true
+  max_detection_latency_s: 5.0
