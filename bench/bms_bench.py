@@ -179,7 +179,8 @@ def run_soc(
         if (k + 1) % every:
             continue
         v = sens.voltages(pack.cell_voltages_v())
-        est.step(v, sens.current(float(i_a)), BQ_PERIOD_S, mean_current_a=sens.mean_current(acc / every))
+        i_mean = sens.mean_current(acc / every)
+        est.step(v, sens.current(float(i_a)), BQ_PERIOD_S, mean_current_a=i_mean)
         acc = 0.0
         truth = pack.true_soc()
         t_list.append((k + 1) * SIM_DT_S)
@@ -223,8 +224,9 @@ def converge_time_s(t_s: np.ndarray, err: np.ndarray, tol: float = 0.02) -> np.n
 class IccRunResult:
     latency_s: float | None  # injection -> first flag of the faulted cell (None: missed)
     method: str | None
-    wrong_cells: int  # other cells flagged during the run
+    wrong_cells: int  # other cells flagged during the run (false alarms)
     hours: float
+    armed_at_injection: bool = True
 
 
 def _drive(
@@ -232,37 +234,38 @@ def _drive(
     det: IccDetector,
     sens: Sensors,
     prof: Profile,
-    on_step: object = None,
-    stop_after_flag_s: float | None = None,
     fault: tuple[int, int, float] | None = None,
-) -> tuple[float | None, str | None, int, float]:
-    """Step the pack through ``prof``; sample the detector at its requested period.
-    ``fault = (step index, cell, r_short_ohm)``. Returns (latency, method, wrong cells,
-    simulated seconds)."""
+) -> tuple[float | None, str | None, int, float, bool]:
+    """Step the pack through ``prof`` and sample the detector at the period it asks for.
+    ``fault = (profile index, cell, r_short_ohm)``. Returns (latency, method, number of
+    other cells flagged, simulated seconds, residual detector armed at injection)."""
     dt = prof.dt_s
+    n = len(prof.current_a)
     t_since = 0.0
+    t = 0.0
     t_inject: float | None = None
     fault_cell = -1
     latency: float | None = None
     method: str | None = None
-    n = len(prof.current_a)
+    armed = False
+    last = None
     k = 0
-    t = 0.0
     while k < n:
         if fault is not None and k == fault[0]:
             pack.inject_internal_short(fault[1], fault[2])
             t_inject = t
             fault_cell = fault[1]
+            armed = det.residual_armed
         i_a = float(prof.current_a[k])
-        # aggregate quiet stretches (constant current) when the detector samples slowly
-        m = 1
         period = det.sample_period_s
+        # merge profile steps of constant current while the detector is not due
+        m = 1
         while (
-            k + m < n
+            m < 20
+            and k + m < n
             and prof.current_a[k + m] == i_a
-            and (t_since + (m + 1) * dt) < period - 1e-9
+            and t_since + (m + 1) * dt < period - 1e-9
             and (fault is None or k + m != fault[0])
-            and m < 20
         ):
             m += 1
         pack.step(dt * m, i_a)
@@ -272,20 +275,22 @@ def _drive(
         if t_since + 1e-9 < period:
             continue
         j = k - 1
-        det.update_context(float(prof.rpm[j]), float(prof.velocity_mps[j]), float(prof.accel_mps2[j]))
-        res = det.update(sens.voltages(pack.cell_voltages_v()), sens.current(i_a), t_since)
+        det.update_context(
+            float(prof.rpm[j]), float(prof.velocity_mps[j]), float(prof.accel_mps2[j])
+        )
+        last = det.update(sens.voltages(pack.cell_voltages_v()), sens.current(i_a), t_since)
         t_since = 0.0
-        if res.new_flags and t_inject is not None and latency is None:
-            for f in res.new_flags:
+        if t_inject is not None and latency is None:
+            for f in last.new_flags:
                 if f.cell == fault_cell:
                     latency = t - t_inject
                     method = f.method
                     break
-        if latency is not None and stop_after_flag_s is not None:
-            if t - t_inject >= latency + stop_after_flag_s:  # type: ignore[operator]
-                break
-    wrong = len({f.cell for f in det._latched.values() if f.cell != fault_cell})
-    return latency, method, wrong, t
+        if latency is not None and t_inject is not None and t - t_inject > latency + 2.0:
+            break  # found; a little more time to see whether neighbours get flagged too
+    flagged = last.flagged if last is not None else ()
+    wrong = len({f.cell for f in flagged if f.cell != fault_cell})
+    return latency, method, wrong, t, armed
 
 
 def run_icc_fault(
@@ -296,7 +301,8 @@ def run_icc_fault(
     observe_s: float = 30.0,
     sensors: SensorModel | None = None,
 ) -> IccRunResult:
-    """Inject an internal short on a random cell during a dynamic phase after warm-up."""
+    """A short of ``r_short_ohm`` on a random cell, injected at a random instant within the
+    first 25 s of the first pod run after ``warmup_s`` (accelerating, coasting or braking)."""
     rng = np.random.default_rng([seed, 11])
     pack = BatteryPack.hv(np.random.default_rng([seed, 12]), initial_soc=rng.uniform(0.5, 0.9))
     sens = Sensors(pack.n_cells, np.random.default_rng([seed, 13]), sensors or SensorModel())
@@ -313,18 +319,258 @@ def run_icc_fault(
         prof.rpm[:end],
     )
     det = IccDetector(pack.n_cells, cfg)
-    lat, method, wrong, t = _drive(pack, det, sens, sub, fault=(k_inj, cell, r_short_ohm))
-    return IccRunResult(lat, method, wrong, t / 3600.0)
+    lat, method, wrong, t, armed = _drive(pack, det, sens, sub, fault=(k_inj, cell, r_short_ohm))
+    return IccRunResult(lat, method, wrong, t / 3600.0, armed)
 
 
 def run_icc_nominal(
     seed: int, duration_s: float, cfg: IccConfig, sensors: SensorModel | None = None
 ) -> IccRunResult:
-    """A healthy pack through runs and rests: every flag is a false alarm."""
+    """A healthy pack through pod runs and rests (every other seed rests much more):
+    every flag is a false alarm."""
     rng = np.random.default_rng([seed, 21])
     pack = BatteryPack.hv(np.random.default_rng([seed, 22]), initial_soc=rng.uniform(0.75, 0.95))
     sens = Sensors(pack.n_cells, np.random.default_rng([seed, 23]), sensors or SensorModel())
-    prof = pod_profile(np.random.default_rng([seed, 24]), duration_s, SIM_DT_S, long_rest_prob=0.3)
+    rest_prob = 0.3 if seed % 2 == 0 else 0.8
+    prof = pod_profile(np.random.default_rng([seed, 24]), duration_s, SIM_DT_S, 30.0, rest_prob)
     det = IccDetector(pack.n_cells, cfg)
-    _, _, wrong, t = _drive(pack, det, sens, prof)
+    _, _, wrong, t, _ = _drive(pack, det, sens, prof)
     return IccRunResult(None, None, wrong, t / 3600.0)
+
+
+def _fault_job(args: tuple[int, float, IccConfig]) -> tuple[float, IccRunResult]:
+    seed, r_ohm, cfg = args
+    return r_ohm, run_icc_fault(seed, r_ohm, cfg)
+
+
+def _nominal_job(args: tuple[int, float, IccConfig]) -> IccRunResult:
+    seed, duration_s, cfg = args
+    return run_icc_nominal(seed, duration_s, cfg)
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def icc_campaign(
+    cfg: IccConfig,
+    seeds: int,
+    resistances_ohm: tuple[float, ...],
+    nominal_runs: int,
+    nominal_s: float,
+    pool: ProcessPoolExecutor,
+    within_s: float = 1.0,
+) -> dict[str, object]:
+    """Detection over seeds and resistances plus false alarms over nominal hours."""
+    jobs = [(s, r, cfg) for r in resistances_ohm for s in range(seeds)]
+    faults = list(pool.map(_fault_job, jobs))
+    noms = list(pool.map(_nominal_job, [(1000 + s, nominal_s, cfg) for s in range(nominal_runs)]))
+    per_r: dict[str, dict[str, object]] = {}
+    for r in resistances_ohm:
+        rs = [x for rr, x in faults if rr == r]
+        lat = [x.latency_s for x in rs if x.latency_s is not None]
+        methods: dict[str, int] = {}
+        for x in rs:
+            if x.method is not None:
+                methods[x.method] = methods.get(x.method, 0) + 1
+        per_r[f"{r:g}"] = {
+            "runs": len(rs),
+            "detection_rate": sum(v <= within_s for v in lat) / len(rs),
+            "detected_within_observation": len(lat) / len(rs),
+            "latency_s_p50": _pct(lat, 50),
+            "latency_s_p95": _pct(lat, 95),
+            "methods": methods,
+            "residual_armed_at_injection": sum(x.armed_at_injection for x in rs) / len(rs),
+        }
+    small = [x for rr, x in faults if rr <= 1.0]
+    lat_small = [x.latency_s for x in small if x.latency_s is not None]
+    wrong_in_fault_runs = sum(x.wrong_cells for _, x in faults)
+    return {
+        "detection_rate": sum(v <= within_s for v in lat_small) / max(1, len(small)),
+        "latency_s_p50": _pct(lat_small, 50),
+        "latency_s_p95": _pct(lat_small, 95),
+        "false_alarms": sum(x.wrong_cells for x in noms),
+        "nominal_hours": sum(x.hours for x in noms),
+        "wrong_cell_flags_in_fault_runs": wrong_in_fault_runs,
+        "fault_run_hours": sum(x.hours for _, x in faults),
+        "seeds": seeds,
+        "per_resistance_ohm": per_r,
+        "sample_rate_max_hz": cfg.rate_max_hz,
+    }
+
+
+# ---------------------------------------------------------------------------- report
+
+
+TARGETS = {
+    "soc_rmse_pct": 1.0,
+    "soc_converge_s": 300.0,
+    "soc_step_cost_us": 1000.0,
+    "icc_detection_rate": 0.95,
+    "icc_false_alarms": 0,
+    "icc_nominal_hours": 10.0,
+}
+
+
+def _mark(ok: bool) -> str:
+    return "PASS" if ok else "MISS"
+
+
+def _fmt(v: object, spec: str = ".3g") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+def soc_section(quick: bool) -> dict[str, object]:
+    """SOC accuracy, convergence and step cost."""
+    rmse_run = run_soc(
+        seed=0,
+        duration_s=1200.0 if quick else 2400.0,
+        true_soc0=0.95,
+        init_error=None,
+        init_std=0.02,
+    )
+    err = rmse_run["err"]
+    per_cell = np.sqrt(np.mean(err**2, axis=0))
+    out: dict[str, object] = {
+        "rmse_pct": 100.0 * float(np.sqrt(np.mean(err**2))),
+        "pack_rmse_pct": 100.0 * float(np.sqrt(np.mean(err.mean(axis=1) ** 2))),
+        "worst_cell_rmse_pct": 100.0 * float(per_cell.max()),
+        "max_error_pct": 100.0 * float(np.abs(err).max()),
+        "rmse_run": {
+            "duration_s": float(rmse_run["t_s"][-1]),
+            "true_soc_start_end": [
+                float(rmse_run["true"][0].mean()),
+                float(rmse_run["true"][-1].mean()),
+            ],
+            "init": "stored SOC with 1 % (1 sigma) error per cell, prior sigma 2 %",
+        },
+    }
+    conv_cases = {
+        "knee_97pct_boot_at_rest": dict(true_soc0=0.97, lead_rest_s=30.0),
+        "shallow_92pct_boot_at_rest": dict(true_soc0=0.92, lead_rest_s=30.0),
+        "knee_97pct_start_under_load": dict(true_soc0=0.97, lead_rest_s=0.0),
+    }
+    conv: dict[str, object] = {}
+    for name, kw in conv_cases.items():
+        r = run_soc(
+            seed=1, duration_s=600.0 if quick else 900.0, init_error=-0.2, init_std=0.2, **kw
+        )  # type: ignore[arg-type]
+        ct = converge_time_s(r["t_s"], r["err"])
+        fin = np.isfinite(ct)
+        conv[name] = {
+            "converge_s_max": float(ct.max()) if fin.all() else None,
+            "converge_s_p50": float(np.median(ct)) if np.isfinite(np.median(ct)) else None,
+            "cells_converged_within_300s": float(np.mean(ct <= 300.0)),
+            "rmse_after_300s_pct": 100.0 * float(np.sqrt(np.mean(r["err"][r["t_s"] > 300.0] ** 2))),
+        }
+    head = conv["knee_97pct_boot_at_rest"]
+    out["converge_s_from_20pct"] = head["converge_s_max"]  # type: ignore[index]
+    out["convergence"] = conv
+    out["convergence_note"] = (
+        "estimator starts 20 % SOC low (prior sigma 20 %) on all 108 cells; headline case: "
+        "true SOC ~97 % (top knee of the LFP curve, where OCV is observable), the BMS boots "
+        "with the pod at rest for 30 s, then the dynamic profile runs. Converged = |error| "
+        "< 2 % from then to the end of the 900 s run; the headline is the slowest cell."
+    )
+    out["step_cost_us_all_cells"] = soc_step_cost_us()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer seeds and hours (smoke run)")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--out", default="bench-results/bms.json")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    seeds = 10 if args.quick else 50
+    nominal_runs = 2 if args.quick else 10
+    resistances = (0.5, 1.0, 2.0, 5.0)
+
+    soc = soc_section(args.quick)
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        icc_default = icc_campaign(IccConfig(), seeds, resistances, nominal_runs, 3600.0, pool)
+        fast = IccConfig(rate_max_hz=20.0)
+        icc_fast = icc_campaign(fast, seeds, resistances, nominal_runs, 3600.0, pool)
+
+    result = {
+        "soc": soc,
+        "icc": {**icc_default, "fast_monitor_20hz": icc_fast},
+        "setup": {
+            "cells": 108,
+            "sim_dt_s": SIM_DT_S,
+            "soc_sample_period_s": BQ_PERIOD_S,
+            "sensors": SensorModel().__dict__,
+            "icc_default_rate_hz": [IccConfig().rate_rest_hz, IccConfig().rate_max_hz],
+            "icc_fault_observation_s": 30.0,
+            "icc_warmup_s": 150.0,
+        },
+        "targets": TARGETS,
+        "bench_wall_s": time.perf_counter() - t0,
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2, default=float) + "\n")
+    print_table(result)
+    print(f"wrote {out}  ({result['bench_wall_s']:.0f} s)")
+    return 0
+
+
+def print_table(res: dict[str, object]) -> None:
+    """The human-readable summary with PASS/MISS against the targets."""
+    soc = res["soc"]
+    icc = res["icc"]
+    assert isinstance(soc, dict) and isinstance(icc, dict)
+    rows: list[tuple[str, str, str, str]] = []
+
+    def add(label: str, value: str, target: str = "", ok: bool | None = None) -> None:
+        rows.append((label, value, target, "" if ok is None else _mark(ok)))
+
+    add("SOC RMSE, all cells (%)", _fmt(soc["rmse_pct"]), "<= 1", soc["rmse_pct"] <= 1.0)
+    add("SOC RMSE, pack mean (%)", _fmt(soc["pack_rmse_pct"]))
+    add("SOC RMSE, worst cell (%)", _fmt(soc["worst_cell_rmse_pct"]))
+    add("SOC max error (%)", _fmt(soc["max_error_pct"]))
+    conv = soc["converge_s_from_20pct"]
+    ok_conv = conv is not None and conv <= TARGETS["soc_converge_s"]
+    add("SOC 20 % low -> < 2 %, knee, slowest cell (s)", _fmt(conv), "<= 300", ok_conv)
+    for name, c in soc["convergence"].items():
+        add(f"  {name}: cells < 2 % within 300 s", _fmt(c["cells_converged_within_300s"]))
+    cost = soc["step_cost_us_all_cells"]
+    add("DEKF step, 108 cells (us)", _fmt(cost, ".0f"), "< 1000", cost < 1000.0)
+    blocks = (
+        ("ICC default (BQ76940, 4 Hz)", icc),
+        ("ICC fast monitor (20 Hz)", icc["fast_monitor_20hz"]),
+    )
+    for label, blk in blocks:
+        rate = blk["detection_rate"]
+        add(f"{label}: short <= 1 ohm flagged <= 1 s", _fmt(rate), ">= 0.95", rate >= 0.95)
+        add(
+            "  latency p50 / p95 (s)",
+            f"{_fmt(blk['latency_s_p50'])} / {_fmt(blk['latency_s_p95'])}",
+        )
+        for r, d in blk["per_resistance_ohm"].items():
+            add(
+                f"  {r} ohm: flagged <= 1 s / <= 30 s",
+                f"{_fmt(d['detection_rate'])} / {_fmt(d['detected_within_observation'])}",
+            )
+        ok = blk["false_alarms"] == 0 and blk["nominal_hours"] >= TARGETS["icc_nominal_hours"]
+        add(
+            "  false alarms / nominal hours",
+            f"{blk['false_alarms']} / {blk['nominal_hours']:.1f}",
+            "0 / >= 10",
+            ok,
+        )
+        add("  wrong-cell flags in fault runs", str(blk["wrong_cell_flags_in_fault_runs"]))
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    print(f"{'metric'.ljust(w0)}  {'value'.rjust(w1)}  {'target':>10}  result")
+    for a, b, c, d in rows:
+        print(f"{a.ljust(w0)}  {b.rjust(w1)}  {c:>10}  {d}")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

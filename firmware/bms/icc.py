@@ -15,31 +15,36 @@ samples. The pooled mean makes the ICC fall when one cell of a pair develops a p
 offset that is large against the window's common-mode excitation; a cell is flagged by ICC
 only when BOTH of its pairs stay below the threshold for ``icc_sustain_samples`` samples.
 
-What that means physically (see ``docs`` in the module constants below and the bench):
+What that means physically, and how this module copes:
 
 * ICC = (Su - Sw) / (Su + Sw) with Su the energy of the pair sum around its mean and Sw the
   raw energy of the pair difference. With no excitation (rest) Su is only noise and any
-  normal cell-to-cell offset drives ICC negative: the ICC is gated (suspended) unless the
-  window's common-mode variance is well above the noise floor, and at rest the detector
-  falls back to absolute limits (under/over-voltage) and a differential limit (deviation
-  from the pack median beyond ``differential_limit_v``, sustained).
+  normal cell-to-cell offset drives ICC negative: each pair's ICC is gated (suspended)
+  unless its window's common-mode variance is well above the noise floor, and at rest the
+  detector falls back to absolute limits (under/over-voltage, always on) and a differential
+  limit (deviation from the pack median beyond ``differential_limit_v``, sustained).
 * Under load a cell's resistance mismatch alone makes a pair difference proportional to the
-  current. The ICC is therefore fed load-compensated voltages: each cell's learnt
-  current-dependent deviation from the pack median is removed (its static offset is kept,
-  so the ICC keeps its "fault memory" of a persistent dip).
-* A soft internal short of R_s drains ~3.3/R_s A; its instant signature is only R0 * 3.3/R_s
-  (~4 mV at 1 ohm on a 1.3 mOhm cell), far below the tens of mV of common-mode excitation a
-  pod run produces, so ICC by itself only catches hard shorts / large dips. Soft shorts are
-  caught by the ``residual`` method: per cell, deviation from the pack median minus a
-  recursive-least-squares model of that deviation in [1, I, LP(I), LP'(I)] (shared regressor,
-  so one covariance for all cells), normalised by its predicted standard deviation, then a
-  one-sided CUSUM for a downward shift.
+  current, and cells that drift apart in SOC differ by an OCV offset. The ICC is therefore
+  fed compensated voltages: each cell's voltage minus its learnt deviation from the pack
+  median (offset and load terms, see below). A healthy pair then differs by noise only;
+  a fault dip stays in the compensated voltage until the slow model absorbs it (minutes),
+  which is the ICC's "fault memory".
+* A soft internal short of R_s drains ~3.3/R_s A; its instant signature is only
+  R0 * 3.3/R_s (~4 mV at 1 ohm on a 1.3 mOhm cell), far below the tens of mV of
+  common-mode excitation a pod run produces, so the ICC by itself catches only hard shorts
+  and large dips. Soft shorts are caught by the ``residual`` method: per cell, the deviation
+  from the pack median minus a recursive model of that deviation over a regressor shared by
+  all cells, phi = [1, I, LP1(I), LP2(I), dLP1/dtau, dLP2/dtau] (so one covariance serves
+  every cell; theta is a random walk), relative to the cross-cell median residual,
+  high-passed against a slow baseline (drifts cancel, a step does not) and tested with a
+  one-sided CUSUM for a downward shift. It arms only once the load terms are learnt.
 
 Adaptation to the motion context received over CAN (``update_context``): a dynamics level
 D in [0, 1] from motor RPM, velocity and acceleration sets the requested sampling rate
 (``sample_period_s``, faster when moving) and the ICC threshold (closer to 1, i.e. tighter,
-when moving). The gate rises with the threshold, so a tighter threshold never fires on a
-window whose excitation is too small to support it.
+when moving). The gate never falls as the threshold tightens (it is sized so a healthy
+pair still scores above the threshold), so a tighter threshold does not fire on a window
+whose excitation is too small to support it.
 
 Everything is vectorised over cells/pairs. The module reads no clock: time advances by the
 ``dt_s`` handed to ``update``.
@@ -58,6 +63,16 @@ METHOD_ABSOLUTE = "absolute"
 
 
 # ----------------------------------------------------------------------------- ICC maths
+def _median(x: np.ndarray) -> float:
+    """Median of a 1-D array by partial sort (np.median's overhead is ~20x this)."""
+    n = x.size
+    h = n // 2
+    if n % 2:
+        return float(np.partition(x, h)[h])
+    part = np.partition(x, (h - 1, h))
+    return 0.5 * float(part[h - 1] + part[h])
+
+
 def icc_direct(x1: np.ndarray, x2: np.ndarray) -> float:
     """Fisher's pooled-mean ICC of two equally long series, straight from the definition."""
     a = np.asarray(x1, dtype=float)
@@ -150,8 +165,7 @@ class RingIcc:
         t2 = t * t / (2.0 * n)
         num = 2.0 * self._c - t2
         den = qq - t2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            icc = np.where(den > 1e-18, num / den, np.nan)
+        icc = num / np.where(den > 1e-18, den, np.nan)  # NaN where undefined, no warning
         cm_var = np.maximum((qq + 2.0 * self._c - 2.0 * t2) / (4.0 * n), 0.0)
         diff_ms = np.maximum((qq - 2.0 * self._c) / n, 0.0)
         return icc, cm_var, diff_ms
@@ -193,12 +207,15 @@ class IccConfig:
     #: constant) so drifts (cells crossing an OCV feature at slightly different SOC,
     #: relaxation mismatch) cancel while a step (a short's instant R0 * i_short) passes;
     #: then a one-sided CUSUM for a downward shift, in units of the residual sigma
-    baseline_tau_s: float = 3.0
+    baseline_tau_s: float = 5.0
     baseline_max_alpha: float = 0.05
+    #: residual sigma widening after current steps (see _cusum_step)
+    transient_error_ohm: float = 1.0e-5
+    transient_tau_s: float = 1.0
     cusum_k: float = 1.0
     cusum_h: float = 10.0
     #: a sample whose current moved more than this since the previous one does not
-    #: advance the sustain counter (voltage/current skew at a current step)
+    #: advance the CUSUM (voltage/current skew at a current step)
     slew_guard_a: float = 60.0
     warmup_samples: int = 20
     #: the residual CUSUM arms once the fast load terms (I, LP1, dLP1/dtau1) are known to
@@ -210,7 +227,7 @@ class IccConfig:
     uv_limit_v: float = 2.3
     ov_limit_v: float = 3.75
     absolute_sustain_s: float = 1.0
-    differential_limit_v: float = 0.05
+    differential_limit_v: float = 0.1
     differential_sustain_s: float = 2.0
 
 
@@ -269,8 +286,12 @@ class IccDetector:
         self._q_theta = np.diag(q)
         self._lp = np.zeros(2)
         self._lp_sens = np.zeros(2)
+        self._phi = np.ones(6)
+        self._inv_scale = 1.0 / cfg.current_scale_a
+        self._reg_dt = -1.0
         self._sigma2 = np.full(n, cfg.noise_floor_v**2)
         self._baseline = np.zeros(n)
+        self._i_fast = 0.0
         # the baseline's own noise: var(r - baseline) = var(r) (1 + a / (2 - a))
         a_max = cfg.baseline_max_alpha
         self._hp_scale = float(np.sqrt(1.0 + a_max / (2.0 - a_max)))
@@ -281,6 +302,8 @@ class IccDetector:
         self._z = np.zeros(n)
         self._i_prev = 0.0
         self.samples = 0
+        self.missing_samples = 0
+        self._pending_dt_s = 0.0
 
     # ------------------------------------------------------------------ context
     def update_context(self, rpm: float, velocity_mps: float, accel_mps2: float) -> None:
@@ -333,24 +356,35 @@ class IccDetector:
         """phi = [1, I, LP1(I), LP2(I), tau1 dLP1/dtau1, tau2 dLP2/dtau2] / scale: the
         current and first-order responses at the two RC time constants, plus their
         sensitivities to the time constant (cells differ in tau as well as in R)."""
-        cfg = self.config
-        for j, tau in enumerate(cfg.lp_tau_s):
-            a = float(np.exp(-dt_s / tau))
-            lp_old = self._lp[j]
-            self._lp[j] = a * lp_old + (1.0 - a) * current_a
-            self._lp_sens[j] = a * self._lp_sens[j] + a * (dt_s / tau) * (lp_old - current_a)
-        phi = np.empty(6)
-        phi[0] = 1.0
+        if dt_s != self._reg_dt:
+            taus = np.array(self.config.lp_tau_s)
+            self._reg_a = np.exp(-dt_s / taus)
+            self._reg_b = self._reg_a * (dt_s / taus)
+            self._reg_dt = dt_s
+        a, b = self._reg_a, self._reg_b
+        lp_old = self._lp
+        self._lp = a * lp_old + (1.0 - a) * current_a
+        self._lp_sens = a * self._lp_sens + b * (lp_old - current_a)
+        phi = self._phi
         phi[1] = current_a
         phi[2:4] = self._lp
         phi[4:6] = self._lp_sens
-        phi[1:] /= cfg.current_scale_a
+        phi[1:] *= self._inv_scale
         return phi
 
-    def _cusum_step(self, r: np.ndarray, sigma: np.ndarray, dt_s: float, slew: bool) -> None:
-        """High-pass the residual against its slow baseline and run the CUSUM on it."""
+    def _cusum_step(
+        self, r: np.ndarray, sigma: np.ndarray, dt_s: float, current_a: float, slew: bool
+    ) -> None:
+        """High-pass the residual against its slow baseline and run the CUSUM on it.
+
+        Right after a current step the per-cell RC response is modelled worst, so the
+        residual sigma is widened by transient_error_ohm * |I - LP_fast(I)|."""
         cfg = self.config
-        hp = (r - self._baseline) / (sigma * self._hp_scale)
+        a = float(np.exp(-dt_s / cfg.transient_tau_s))
+        self._i_fast = a * self._i_fast + (1.0 - a) * current_a
+        extra = (cfg.transient_error_ohm * (current_a - self._i_fast)) ** 2
+        sig = np.sqrt(sigma * sigma + extra) * self._hp_scale
+        hp = (r - self._baseline) / sig
         armed = self.samples >= cfg.warmup_samples
         if not self.residual_armed:
             self._cusum[:] = 0.0
@@ -361,7 +395,8 @@ class IccDetector:
         # rest rate a few noisy samples cannot shift it
         alpha = min(1.0 - float(np.exp(-dt_s / cfg.baseline_tau_s)), cfg.baseline_max_alpha)
         if armed:
-            self._baseline += alpha * np.clip(r - self._baseline, -3.0 * sigma, 3.0 * sigma)
+            lim = 3.0 * sigma
+            self._baseline += alpha * np.minimum(np.maximum(r - self._baseline, -lim), lim)
         else:
             self._baseline = r.copy()
 
@@ -380,17 +415,19 @@ class IccDetector:
         # the test uses the residual relative to the cross-cell median residual: what all
         # cells share (the median reference itself moving when the spread of the cells
         # changes at a current step) is not a cell fault
-        r_cell = r - float(np.median(r))
-        self._cusum_step(r_cell, sigma, dt_s, abs(current_a - self._i_prev) > cfg.slew_guard_a)
+        r_cell = r - _median(r)
+        slew = abs(current_a - self._i_prev) > cfg.slew_guard_a
+        self._cusum_step(r_cell, sigma, dt_s, current_a, slew)
         # learning: a Kalman filter over theta with a random-walk model (the intercept
         # may wander as cells' SOC drift apart, the load terms barely), fed a clipped
         # (Huber) residual so one outlier cannot drag the model. Unlike exponential
         # forgetting this does not forget the load terms during a long rest. A fault step
         # is absorbed only slowly (the intercept gain is small once learnt).
         k = p_phi / (1.0 + gain_den)
-        self._theta += k[:, None] * np.clip(r, -3.0 * sigma, 3.0 * sigma)[None, :]
+        lim = 3.0 * sigma
+        self._theta += k[:, None] * np.minimum(np.maximum(r, -lim), lim)[None, :]
         # symmetric by construction (outer product of one vector with itself)
-        self._p = p - np.outer(p_phi, p_phi) / (1.0 + gain_den) + self._q_theta * dt_s
+        self._p = p - (p_phi[:, None] * p_phi[None, :]) / (1.0 + gain_den) + self._q_theta * dt_s
         if not self.residual_armed:
             fast = np.diag(self._p)[[1, 2, 4]]
             self.residual_armed = bool(np.all(fast < self._arm_p))
@@ -404,12 +441,20 @@ class IccDetector:
     # ------------------------------------------------------------------ main entry
     def update(self, cell_voltages_v: np.ndarray, current_a: float, dt_s: float) -> IccResult:
         """Process one set of cell voltages (V) with the pack current (A, + = discharge);
-        ``dt_s`` is the time since the previous update."""
+        ``dt_s`` is the time since the previous update. A sample with any non-finite cell
+        voltage (a monitor that did not answer) changes no state: it is counted in
+        ``missing_samples`` and reported as gated."""
         cfg = self.config
         v = np.asarray(cell_voltages_v, dtype=float)
         i_a = float(current_a)
         self.t_s += dt_s
         new: list[FlaggedCell] = []
+        if not (np.all(np.isfinite(v)) and np.isfinite(i_a)):
+            self.missing_samples += 1
+            self._pending_dt_s += dt_s
+            return self._result(np.full(self.n_cells, np.nan), np.zeros(self.n_cells, bool), [])
+        dt_s += self._pending_dt_s  # the filters see the whole gap
+        self._pending_dt_s = 0.0
 
         def flag(cells: np.ndarray, method: str) -> None:
             for c in np.flatnonzero(cells):
@@ -419,7 +464,7 @@ class IccDetector:
                     self._latched[key] = f
                     new.append(f)
 
-        median = float(np.median(v))
+        median = _median(v)
         dev = v - median
 
         # --- absolute limits: always on
@@ -456,10 +501,15 @@ class IccDetector:
 
         self._i_prev = i_a
         self.samples += 1
+        return self._result(icc if self.ring.ready else np.full_like(icc, np.nan), gate_open, new)
+
+    def _result(
+        self, icc: np.ndarray, gate_open: np.ndarray, new: list[FlaggedCell]
+    ) -> IccResult:
         return IccResult(
             t_s=self.t_s,
-            icc=icc if self.ring.ready else np.full_like(icc, np.nan),
-            threshold=thr,
+            icc=icc,
+            threshold=self.threshold,
             gated=not bool(np.any(gate_open)),
             pair_gate_open=gate_open,
             flagged=tuple(sorted(self._latched.values(), key=lambda f: (f.t_s, f.cell))),

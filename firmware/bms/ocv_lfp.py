@@ -42,8 +42,8 @@ def _knot_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         inner = (w_left + w_right) / (w_left / sec[:-1] + w_right / sec[1:])
     d[1:-1] = np.where(prod > 0.0, inner, 0.0)
-    for end, (h0, h1, s0, s1) in ((0, (h[0], h[1], sec[0], sec[1])),
-                                  (n - 1, (h[-1], h[-2], sec[-1], sec[-2]))):  # fmt: skip
+    ends = ((0, (h[0], h[1], sec[0], sec[1])), (n - 1, (h[-1], h[-2], sec[-1], sec[-2])))
+    for end, (h0, h1, s0, s1) in ends:
         t = ((2.0 * h0 + h1) * s0 - h0 * s1) / (h0 + h1)
         if t * s0 <= 0.0:
             t = 0.0

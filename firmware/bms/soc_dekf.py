@@ -125,13 +125,16 @@ class SocDekf:
         nominal = np.array([cfg.r0_ohm, cfg.r1_ohm, cfg.capacity_ah])
         self._theta = np.repeat(nominal[:, None], n, axis=1)
         p0 = np.array([cfg.r0_std0_ohm, cfg.r1_std0_ohm, cfg.capacity_std0_ah]) ** 2
-        q_th = np.array(
-            [
-                cfg.r0_random_walk_ohm_per_sqrt_s,
-                cfg.r1_random_walk_ohm_per_sqrt_s,
-                cfg.capacity_random_walk_ah_per_sqrt_s,
-            ]
-        ) ** 2
+        q_th = (
+            np.array(
+                [
+                    cfg.r0_random_walk_ohm_per_sqrt_s,
+                    cfg.r1_random_walk_ohm_per_sqrt_s,
+                    cfg.capacity_random_walk_ah_per_sqrt_s,
+                ]
+            )
+            ** 2
+        )
         if not cfg.estimate_params:
             p0[:] = 0.0
             q_th[:] = 0.0
@@ -202,9 +205,12 @@ class SocDekf:
         ``extra_current_a``: per-cell extra drain the firmware knows of (balancing bleed);
         ``mean_current_a``: the mean pack current over the interval if known (a coulomb
         counter), used for the time update instead of ``current_a``.
+        A cell whose voltage is not finite (missing reading) gets the time update only.
         Returns a view of the SOC array (copy it to keep it)."""
         cfg = self.config
         v_meas = np.asarray(cell_voltages_v, dtype=float)
+        valid = np.isfinite(v_meas)
+        all_valid = bool(valid.all())
         i_now = float(current_a)
         i = i_now + extra_current_a  # float or (N,)
         i_prop = i if mean_current_a is None else float(mean_current_a) + extra_current_a
@@ -249,13 +255,13 @@ class SocDekf:
         ri = r0 * i
         v_rc = x[1] + x[2] if self.nx == 3 else x[1]
         y = ocv - v_rc - ri
+        if not all_valid:
+            v_meas = np.where(valid, v_meas, y)
         e = v_meas - y
         r_meas = cfg.meas_noise_v**2
         self._i_env = max(abs(i_now), self._i_env * np.exp(-dt_s / cfg.model_error_decay_s))
         r_state = (
-            r_meas
-            + (cfg.model_error_ohm * self._i_env) ** 2
-            + (cfg.transient_error_ohm * di) ** 2
+            r_meas + (cfg.model_error_ohm * self._i_env) ** 2 + (cfg.transient_error_ohm * di) ** 2
         )
         if cfg.estimate_params:
             # total derivative of the output wrt theta: dg/dtheta + H_x D-
@@ -265,6 +271,8 @@ class SocDekf:
             var_th = h_th[0] * pht[0] + h_th[1] * pht[1] + h_th[2] * pht[2]
             if cfg.param_uncertainty_in_state:
                 r_state = r_state + var_th
+        if not all_valid:  # an infinite variance: no gain, no covariance reduction
+            r_state = np.where(valid, r_state, np.inf)
 
         # --- state measurement update (scalar measurement: rank-one)
         p_rc = px[:, 1] + px[:, 2] if self.nx == 3 else px[:, 1]  # P H_x minus its SOC part
@@ -295,6 +303,8 @@ class SocDekf:
         if cfg.estimate_params:
             if abs(i_now) >= cfg.param_update_min_current_a:
                 s_th = var_th + r_meas
+                if not all_valid:
+                    s_th = np.where(valid, s_th, np.inf)
                 th += pht * (e / s_th)
                 pth -= (pht[:, None, :] * pht[None, :, :]) / s_th
                 np.clip(th, self._theta_lo, self._theta_hi, out=th)
@@ -303,7 +313,7 @@ class SocDekf:
 
         if cfg.adaptive_soc:
             alpha = min(1.0, dt_s / cfg.nis_time_constant_s)
-            self._nis_avg += alpha * (e * e / s - self._nis_avg)
+            self._nis_avg += alpha * (e * e / s - self._nis_avg) * valid
         np.clip(x[0], -0.1, 1.1, out=x[0])
         self.innovation_v = e
         self.predicted_v = y

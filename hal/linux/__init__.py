@@ -3,7 +3,7 @@
 ==================  ======================================================================
 module              what
 ==================  ======================================================================
-``i2c``             ``LinuxI2cBus``: i2c-dev ``I2C_RDWR`` via smbus2, errno -> typed errors
+``i2c``             ``LinuxI2cBus``: i2c-dev ``I2C_RDWR`` (SMBus fallback), errno -> hal errors
 ``spi``             ``LinuxSpiDevice``: spidev ``xfer2`` (board extra ``spidev``)
 ``can``             ``LinuxCanBus``: python-can SocketCAN, bus-off + ``CanRestartPolicy``
 ``gpio``            ``GpiodLineGroup`` / ``LinuxGpioLine``: libgpiod v2 (board extra ``gpiod``)

@@ -15,7 +15,8 @@ in tests) and adds what a firmware loop needs from it:
 * **Bus-off**: an error frame with ``CAN_ERR_BUSOFF``, or a ``CanOperationError`` with
   ``ENETDOWN``/``ENODEV``/``ENXIO`` (interface down or gone), or a transmit queue that stays
   full (``ENOBUFS``, python-can's "Transmit buffer full") for ``enobufs_bus_off_after``
-  consecutive sends, puts the bus in the bus-off state. ``send``/``recv`` then raise
+  consecutive sends, puts the bus in the bus-off state. A send that failed that way (every
+  ENOBUFS send, too: the frame was not queued) and a receive on a downed link raise
   ``CanBusOffError``: both a hal ``BusOffError`` and a ``can.CanOperationError``, so node
   code that catches either keeps running.
 * **Restart policy**: ``CanRestartPolicy`` waits ``grace_ns`` (the kernel's own
@@ -23,7 +24,10 @@ in tests) and adds what a firmware loop needs from it:
   fails (auto-restart configured, or a vcan), ``ip link set <if> down`` + ``up``. Attempts
   are rate-limited, bounded per bus-off episode and counted. Commands go through an
   injectable runner, so tests fake them; on a board the runner needs ``CAP_NET_ADMIN``
-  (the systemd unit grants it). A successful send or a received data frame ends the episode.
+  (the systemd unit grants it). The episode ends with ``CAN_ERR_RESTARTED``, a received
+  data frame, or a successful send (after a link / queue problem, or after a restart
+  command succeeded: a bus-off controller's queue still accepts a few frames, so a send
+  alone does not prove a controller bus-off is over).
 * **Timestamps**: SocketCAN stamps frames with ``SO_TIMESTAMPNS`` (CLOCK_REALTIME) and the
   virtual bus with ``time.time()``; nodes compare receive times with the loop's
   CLOCK_MONOTONIC ``t_ns``. With ``timestamps="monotonic"`` (default) each received frame's
@@ -223,6 +227,9 @@ class LinuxCanBus(can.BusABC):
         self.counters = CanCounters()
         self.bus_off = False
         self.controller_state = "active"  # active | warning | passive | bus_off
+        #: why the bus is off: "link" (interface down), "queue" (ENOBUFS run), "controller"
+        #: (bus-off error frame), "restarted" (a restart command succeeded since)
+        self.bus_off_cause: str | None = None
         self._enobufs_run = 0
         self._mono_ns = mono_ns
         self._real_ns = real_ns
@@ -308,19 +315,24 @@ class LinuxCanBus(can.BusABC):
             raise self._on_tx_error(wrapped) from exc
         self.counters.tx_frames += 1
         self._enobufs_run = 0
-        if self.bus_off:
+        # a bus-off controller's queue still takes a few frames, so only a link or queue
+        # problem (or a restart since) ends with a successful send; a controller bus-off
+        # ends with CAN_ERR_RESTARTED or a received frame
+        if self.bus_off and self.bus_off_cause != "controller":
             self._recovered("transmit succeeded")
 
     def _on_tx_error(self, exc: can.CanOperationError) -> Exception:
         code = exc.error_code
         if code in LINK_DOWN_ERRNOS:
-            self._enter_bus_off(f"interface down ({errno.errorcode.get(code or 0, code)})")
+            self._enter_bus_off(f"interface down ({errno.errorcode.get(code or 0, code)})",
+                                "link")
             return CanBusOffError(f"{self.channel}: bus-off: {exc}", code)
         if code == errno.ENOBUFS or (code is None and "buffer full" in str(exc).lower()):
             self.counters.tx_buffer_full += 1
             self._enobufs_run += 1
             if self._enobufs_run >= self.enobufs_bus_off_after:
-                self._enter_bus_off(f"transmit queue full for {self._enobufs_run} sends")
+                self._enter_bus_off(f"transmit queue full for {self._enobufs_run} sends",
+                                    "queue")
             return CanBusOffError(f"{self.channel}: transmit queue full (ENOBUFS): {exc}",
                                   errno.ENOBUFS)
         return exc
@@ -355,13 +367,13 @@ class LinuxCanBus(can.BusABC):
             self.counters.rx_errors += 1
             if exc.error_code in LINK_DOWN_ERRNOS:
                 self._enter_bus_off(
-                    f"interface down ({errno.errorcode.get(exc.error_code or 0, '?')})")
+                    f"interface down ({errno.errorcode.get(exc.error_code or 0, '?')})", "link")
                 raise CanBusOffError(f"{self.channel}: bus-off: {exc}", exc.error_code) from exc
             raise
         except OSError as exc:
             self.counters.rx_errors += 1
             if exc.errno in LINK_DOWN_ERRNOS:
-                self._enter_bus_off("interface down")
+                self._enter_bus_off("interface down", "link")
                 raise CanBusOffError(f"{self.channel}: bus-off: {exc}", exc.errno) from exc
             raise can.CanOperationError(str(exc), exc.errno) from exc
         if msg is None:
@@ -394,12 +406,14 @@ class LinuxCanBus(can.BusABC):
             elif st & CAN_ERR_CRTL_ACTIVE:
                 self.controller_state = "active"
         if cls & CAN_ERR_BUSOFF:
-            self._enter_bus_off("bus-off error frame")
+            self._enter_bus_off("bus-off error frame", "controller")
         if cls & CAN_ERR_RESTARTED:
             self.counters.restarted_events += 1
             self._recovered("controller restarted")
 
-    def _enter_bus_off(self, why: str) -> None:
+    def _enter_bus_off(self, why: str, cause: str) -> None:
+        if not self.bus_off or cause == "controller":
+            self.bus_off_cause = cause
         if not self.bus_off:
             self.bus_off = True
             self.controller_state = "bus_off"
@@ -412,14 +426,15 @@ class LinuxCanBus(can.BusABC):
         if self.bus_off:
             log.warning("%s: bus recovered (%s)", self.channel, why)
         self.bus_off = False
+        self.bus_off_cause = None
         self.controller_state = "active"
         self._enobufs_run = 0
         if self.restart_policy is not None:
             self.restart_policy.on_recovered()
 
     def _try_restart(self) -> None:
-        if self.restart_policy is not None:
-            self.restart_policy.maybe_restart()
+        if self.restart_policy is not None and self.restart_policy.maybe_restart():
+            self.bus_off_cause = "restarted"  # the next successful send confirms it
 
     def shutdown(self) -> None:
         super().shutdown()

@@ -6,8 +6,12 @@ absolute deadline before every ``time.sleep`` and loops until it is reached: an 
 wake-up (a signal) sleeps again for the rest, and lateness never accumulates from tick to
 tick as it would with ``sleep(period)``.
 
-An *overrun* is a call whose deadline had already passed: the loop is late. ``max_late_ns``
-is the worst wake-up lateness (time after the deadline when ``sleep_until`` returned).
+An *overrun* is a call whose deadline had already passed, by more than
+``overrun_tolerance_ns`` (default 1 ms, a tenth of the 100 Hz tick; 0 counts every late
+call): the loop is late. Without a tolerance the first tick would always count, since the
+scheduler takes its start time from the clock just before it asks to sleep until it.
+``max_overrun_ns`` is the worst lateness seen on entry (tolerated or not), ``max_late_ns``
+the worst wake-up lateness (time after the deadline when ``sleep_until`` returned).
 
 ``time.monotonic_ns`` is CLOCK_MONOTONIC on Linux, the clock the kernel also stamps GPIO
 edge events with (gpiod's default event clock), so edge times and loop times compare.
@@ -23,9 +27,11 @@ class MonotonicClock:
     """``hal.Clock`` on CLOCK_MONOTONIC; ``now_ns`` and ``sleep`` are injectable (tests)."""
 
     def __init__(self, now_ns: Callable[[], int] = time.monotonic_ns,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep,
+                 overrun_tolerance_ns: int = 1_000_000) -> None:
         self._now = now_ns
         self._sleep = sleep
+        self.overrun_tolerance_ns = int(overrun_tolerance_ns)
         self.overruns = 0
         self.sleeps = 0
         self.max_overrun_ns = 0
@@ -37,7 +43,8 @@ class MonotonicClock:
     def sleep_until(self, t_ns: int) -> None:
         now = self._now()
         if now > t_ns:
-            self.overruns += 1
+            if now - t_ns > self.overrun_tolerance_ns:
+                self.overruns += 1
             self.max_overrun_ns = max(self.max_overrun_ns, now - t_ns)
             return
         while now < t_ns:

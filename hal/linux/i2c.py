@@ -21,6 +21,14 @@ other                  (EOPNOTSUPP, EINVAL, ...)            ``I2cAdapterError``
 
 Retries are bounded (``retries``, default 2: three attempts) and immediate: the i2c core has
 its own adapter timeout, so a retry is the only wait here, inside the kernel.
+
+SMBus-only adapters: an adapter without ``I2C_FUNC_I2C`` (``i2c-stub``, which the kernel VM
+test uses, and some SoC SMBus controllers) refuses ``I2C_RDWR``. For those (``smbus=None``
+picks it from ``I2C_FUNCS``) the register-access shapes map onto SMBus commands, which keep
+the repeated start: pointer write + read -> "I2C block read" (``read_i2c_block_data``, 32
+bytes per command, the register pointer advanced by the host per chunk), register write ->
+"I2C block write" / byte-data write, pointer-only write -> "send byte", 1-byte read ->
+"receive byte", empty write -> "quick". Anything else is an ``I2cAdapterError``.
 """
 
 from __future__ import annotations
@@ -42,6 +50,19 @@ RETRY_ERRNOS = frozenset({errno.EAGAIN, errno.EIO, errno.ETIMEDOUT})
 NACK_ERRNOS = frozenset({errno.ENXIO, errno.EREMOTEIO, errno.EIO})
 TIMEOUT_ERRNOS = frozenset({errno.ETIMEDOUT, errno.EAGAIN})
 GONE_ERRNOS = frozenset({errno.ENOENT, errno.ENODEV, errno.EBADF})
+
+
+# I2C_FUNCS bits (include/uapi/linux/i2c.h)
+I2C_FUNC_I2C = 0x00000001
+I2C_FUNC_SMBUS_QUICK = 0x00010000
+I2C_FUNC_SMBUS_READ_BYTE = 0x00020000
+I2C_FUNC_SMBUS_WRITE_BYTE = 0x00040000
+I2C_FUNC_SMBUS_READ_BYTE_DATA = 0x00080000
+I2C_FUNC_SMBUS_WRITE_BYTE_DATA = 0x00100000
+I2C_FUNC_SMBUS_READ_I2C_BLOCK = 0x04000000
+I2C_FUNC_SMBUS_WRITE_I2C_BLOCK = 0x08000000
+#: data bytes per SMBus (I2C) block command (I2C_SMBUS_BLOCK_MAX)
+SMBUS_BLOCK_MAX = 32
 
 
 class I2cAdapterError(HalError):
@@ -72,6 +93,7 @@ class LinuxI2cBus:
     """
 
     def __init__(self, name: str, device_path: str, retries: int = 2, *,
+                 smbus: bool | None = None,
                  smbus_factory: Callable[[str], Any] | None = None,
                  msg_factory: Any = None) -> None:
         if retries < 0:
@@ -100,6 +122,8 @@ class LinuxI2cBus:
                     f"{name}: {device_path}: cannot open ({os.strerror(exc.errno or 0)})"
                 ) from None
             raise I2cAdapterError(f"{name}: {device_path}: cannot open: {exc}") from None
+        self.funcs = int(getattr(self._bus, "funcs", I2C_FUNC_I2C))
+        self.smbus = (not self.funcs & I2C_FUNC_I2C) if smbus is None else bool(smbus)
 
     def __repr__(self) -> str:
         return f"LinuxI2cBus({self.name!r}, {self.device_path!r})"
@@ -120,12 +144,11 @@ class LinuxI2cBus:
                 raise ValueError(f"{self.name}: message of {n} bytes exceeds {I2C_MSG_MAX_LEN}")
         if self._bus is None:
             raise DeviceNotFoundError(f"{self.name}: {self.device_path} is closed")
+        run = self._smbus_transfer if self.smbus else self._rdwr_transfer
         attempt = 0
         while True:
-            built = [self._msg.read(m.addr, m.length) if m.read
-                     else self._msg.write(m.addr, m.data) for m in msgs]
             try:
-                self._bus.i2c_rdwr(*built)
+                out = run(msgs)
             except OSError as exc:
                 code = exc.errno
                 if code in RETRY_ERRNOS and attempt < self.retries:
@@ -134,7 +157,62 @@ class LinuxI2cBus:
                     continue
                 raise self._map_error(code, msgs) from None
             self.transfers += 1
-            return [bytes(b) for b, m in zip(built, msgs, strict=True) if m.read]
+            return out
+
+    def _rdwr_transfer(self, msgs: list[I2cMsg]) -> list[bytes]:
+        built = [self._msg.read(m.addr, m.length) if m.read
+                 else self._msg.write(m.addr, m.data) for m in msgs]
+        self._bus.i2c_rdwr(*built)
+        return [bytes(b) for b, m in zip(built, msgs, strict=True) if m.read]
+
+    def _need(self, bit: int, what: str) -> None:
+        if not self.funcs & bit:
+            raise I2cAdapterError(f"{self.name} ({self.device_path}): SMBus-only adapter "
+                                  f"cannot do {what}")
+
+    def _smbus_transfer(self, msgs: list[I2cMsg]) -> list[bytes]:
+        """Register-access shapes on SMBus commands (see the module docstring)."""
+        bus = self._bus
+        addr = msgs[0].addr
+        if any(m.addr != addr for m in msgs):
+            raise I2cAdapterError(f"{self.name}: SMBus cannot address two chips in one "
+                                  "transfer")
+        shape = tuple(m.read for m in msgs)
+        if shape == (False, True) and len(msgs[0].data) == 1:
+            reg, n = msgs[0].data[0], msgs[1].length
+            if n == 1 and not self.funcs & I2C_FUNC_SMBUS_READ_I2C_BLOCK:
+                self._need(I2C_FUNC_SMBUS_READ_BYTE_DATA, "a byte-data read")
+                return [bytes([bus.read_byte_data(addr, reg) & 0xFF])]
+            self._need(I2C_FUNC_SMBUS_READ_I2C_BLOCK, "an I2C block read")
+            out = bytearray()
+            for off in range(0, n, SMBUS_BLOCK_MAX):
+                k = min(SMBUS_BLOCK_MAX, n - off)
+                out += bytes(bus.read_i2c_block_data(addr, (reg + off) & 0xFF, k))
+            return [bytes(out)]
+        if shape == (False,):
+            data = msgs[0].data
+            if not data:
+                self._need(I2C_FUNC_SMBUS_QUICK, "a quick write")
+                bus.write_quick(addr)
+            elif len(data) == 1:
+                self._need(I2C_FUNC_SMBUS_WRITE_BYTE, "a send-byte")
+                bus.write_byte(addr, data[0])
+            elif len(data) == 2 and not self.funcs & I2C_FUNC_SMBUS_WRITE_I2C_BLOCK:
+                self._need(I2C_FUNC_SMBUS_WRITE_BYTE_DATA, "a byte-data write")
+                bus.write_byte_data(addr, data[0], data[1])
+            else:
+                self._need(I2C_FUNC_SMBUS_WRITE_I2C_BLOCK, "an I2C block write")
+                reg, payload = data[0], data[1:]
+                for off in range(0, len(payload), SMBUS_BLOCK_MAX):
+                    bus.write_i2c_block_data(addr, (reg + off) & 0xFF,
+                                             list(payload[off:off + SMBUS_BLOCK_MAX]))
+            return []
+        if shape == (True,) and msgs[0].length == 1:
+            self._need(I2C_FUNC_SMBUS_READ_BYTE, "a receive-byte")
+            return [bytes([bus.read_byte(addr) & 0xFF])]
+        raise I2cAdapterError(f"{self.name} ({self.device_path}): SMBus-only adapter cannot "
+                              f"do this transfer ({len(msgs)} messages, reads {shape}); it "
+                              "needs plain I2C (I2C_RDWR)")
 
     def _map_error(self, code: int | None, msgs: list[I2cMsg]) -> HalError:
         name = _errno_name(code)

@@ -66,12 +66,15 @@ class SystemdNotifier:
         return self.socket_name is not None
 
     def notify(self, message: str) -> bool:
-        """Send one datagram; False when disabled or the send failed (never raises)."""
+        """Send one datagram; False when disabled or the send failed (never raises, never
+        blocks: the socket is non-blocking, a full queue counts a send error)."""
         if self.socket_name is None:
             return False
         try:
             if self._sock is None:
                 self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+                # never block the control loop: a full receive queue drops the datagram
+                self._sock.setblocking(False)
             self._sock.sendto(message.encode(), _address(self.socket_name))
         except OSError:
             self.send_errors += 1

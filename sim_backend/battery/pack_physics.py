@@ -19,9 +19,15 @@ from sim_backend.world import World
 
 
 class PackPhysics:
-    def __init__(self, world: World, pack: BatteryPack, current_attr: str,
-                 step_ns: int = 10_000_000, gated_by_contactor: bool = False,
-                 name: str = "hv") -> None:
+    def __init__(
+        self,
+        world: World,
+        pack: BatteryPack,
+        current_attr: str,
+        step_ns: int = 10_000_000,
+        gated_by_contactor: bool = False,
+        name: str = "hv",
+    ) -> None:
         self.world = world
         self.pack = pack
         self.current_attr = current_attr
@@ -50,14 +56,15 @@ class PackPhysics:
         self.max_cell_v = max(self.max_cell_v, float(self._v_cache.max()))
         self.max_temp_c = max(self.max_temp_c, float(self.pack.temperatures_c().max()))
         if self.name == "hv":
-            self.world.elec.hv_bus_v = float(self._v_cache.sum()) if (
-                self.world.elec.hv_contactor_closed) else 0.0
+            self.world.elec.hv_bus_v = (
+                float(self._v_cache.sum()) if (self.world.elec.hv_contactor_closed) else 0.0
+            )
 
     def voltages(self) -> np.ndarray:
         return self._v_cache
 
     def set_bleed(self, start: int, amps: np.ndarray) -> None:
-        self._bleed[start:start + len(amps)] = amps
+        self._bleed[start : start + len(amps)] = amps
         self.pack.set_balance_current(self._bleed.copy())
 
 
@@ -74,7 +81,7 @@ class PackSlice:
         self._ts_idx = np.linspace(start, start + n - 1, n_temps).round().astype(int)
 
     def cell_voltages_v(self) -> np.ndarray:
-        return self.physics.voltages()[self.start:self.start + self.n]
+        return self.physics.voltages()[self.start : self.start + self.n]
 
     def current_a(self) -> float:
         return self.physics.load_a()

@@ -205,6 +205,19 @@ def test_bus_off_error_frame_then_restarted() -> None:
     assert bus.counters.restarted_events == 1
 
 
+def test_controller_bus_off_is_not_ended_by_a_queued_send() -> None:
+    now, runner = FakeTime(), FakeRunner()
+    bus, inner, policy = make_bus(runner, now)
+    inner.rx = [can.Message(is_error_frame=True, arbitration_id=CAN_ERR_BUSOFF, data=bytes(8))]
+    bus.recv(timeout=0.0)
+    bus.send(can.Message(arbitration_id=1, data=b""))  # the kernel queue still takes it
+    assert bus.bus_off and bus.bus_off_cause == "controller"
+    now.t += 200_000_000
+    bus.send(can.Message(arbitration_id=1, data=b""))  # restart runs first, then this send
+    assert runner.calls[-1][-1] == "restart"
+    assert not bus.bus_off  # a send after a successful restart confirms the bus
+
+
 def test_enobufs_becomes_bus_off_after_a_run() -> None:
     now, runner = FakeTime(), FakeRunner()
     bus, inner, _ = make_bus(runner, now, enobufs_bus_off_after=5)

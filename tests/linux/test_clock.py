@@ -57,8 +57,12 @@ def test_past_deadlines_are_overruns_and_do_not_sleep() -> None:
     c.sleep_until(ft.t - 2_000_000)
     c.sleep_until(ft.t - 5_000_000)
     c.sleep_until(ft.t)  # exactly now: on time
+    c.sleep_until(ft.t - 300_000)  # late within the 1 ms tolerance: not an overrun
     assert c.overruns == 2 and c.max_overrun_ns == 5_000_000 and ft.sleeps == []
     assert c.as_summary()["overruns"] == 2
+    strict = MonotonicClock(now_ns=ft.now, sleep=ft.sleep, overrun_tolerance_ns=0)
+    strict.sleep_until(ft.t - 1)  # any past deadline counts
+    assert strict.overruns == 1
 
 
 def test_default_time_source_is_the_real_monotonic_clock() -> None:

@@ -13,7 +13,7 @@ import pytest
 
 from hal.errors import DeviceNotFoundError
 from hal.gpio import EdgeEvent
-from hal.linux.gpio import GpioError, GpiodLineGroup, request_lines
+from hal.linux.gpio import GpiodLineGroup, GpioError, request_lines
 
 
 def fake_gpiod() -> types.ModuleType:

@@ -153,3 +153,76 @@ def test_close() -> None:
     assert fake.closed
     with pytest.raises(DeviceNotFoundError, match="closed"):
         bus.transfer([I2cMsg.read_msg(0x28, 1)])
+
+
+class FakeStub:
+    """An SMBus-only adapter like the kernel's i2c-stub: no I2C_RDWR, byte / byte-data /
+    word-data / I2C-block commands on a 256-byte register file per chip."""
+
+    funcs = 0x00010000 | 0x00060000 | 0x00180000 | 0x00600000 | 0x0C000000
+
+    def __init__(self, chips=(0x28,)) -> None:
+        self.regs = {a: bytearray(range(256)) for a in chips}
+        self.pointer = dict.fromkeys(chips, 0)
+        self.log: list[tuple] = []
+
+    def _chip(self, addr: int) -> bytearray:
+        if addr not in self.regs:
+            raise OSError(errno.ENXIO, "no ack")
+        return self.regs[addr]
+
+    def i2c_rdwr(self, *msgs) -> None:
+        raise OSError(errno.EOPNOTSUPP, "Operation not supported")
+
+    def read_i2c_block_data(self, addr, reg, n):
+        self.log.append(("rblk", reg, n))
+        assert n <= 32
+        return list(self._chip(addr)[reg:reg + n])
+
+    def write_i2c_block_data(self, addr, reg, data):
+        self.log.append(("wblk", reg, len(data)))
+        self._chip(addr)[reg:reg + len(data)] = bytes(data)
+
+    def read_byte_data(self, addr, reg):
+        return self._chip(addr)[reg]
+
+    def write_byte_data(self, addr, reg, value):
+        self._chip(addr)[reg] = value
+
+    def write_byte(self, addr, value):
+        self._chip(addr)
+        self.pointer[addr] = value
+
+    def read_byte(self, addr):
+        v = self._chip(addr)[self.pointer[addr]]
+        self.pointer[addr] += 1
+        return v
+
+    def write_quick(self, addr):
+        self._chip(addr)
+
+    def close(self) -> None:
+        pass
+
+
+def test_smbus_only_adapter_register_access() -> None:
+    stub = FakeStub()
+    bus = LinuxI2cBus("stub", "/dev/i2c-9", smbus_factory=lambda p: stub)
+    assert bus.smbus  # picked from I2C_FUNCS: no I2C_FUNC_I2C
+    dev = I2cDevice(bus, 0x28)
+    t = I2cRegisterTransport(dev)
+    assert t.read(0x10, 40) == bytes(range(0x10, 0x38))
+    assert stub.log == [("rblk", 0x10, 32), ("rblk", 0x30, 8)]  # pointer advanced per chunk
+    t.write(0x3D, b"\x0c")
+    t.write(0x55, bytes(range(40)))
+    assert stub.regs[0x28][0x3D] == 0x0C and stub.regs[0x28][0x55:0x55 + 40] == bytes(range(40))
+    dev.write(b"\x07")  # pointer only
+    assert dev.read(1) == b"\x07"
+    bus.transfer([I2cMsg.write(0x28, b"")])  # quick
+    with pytest.raises(NackError):
+        I2cDevice(bus, 0x30).write_read(b"\x00", 1)
+    with pytest.raises(I2cAdapterError, match="needs plain I2C"):
+        dev.read(2)
+    with pytest.raises(I2cAdapterError):
+        LinuxI2cBus("stub", "/dev/i2c-9", smbus=False,
+                    smbus_factory=lambda p: stub).transfer([I2cMsg.read_msg(0x28, 1)])

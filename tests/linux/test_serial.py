@@ -148,3 +148,30 @@ def test_open_errors(tmp_path) -> None:
     p = LinuxSerialPort("x", "/dev/ttyUSB0", serial_factory=lambda *a: Broken())
     with pytest.raises(SerialPortError, match="read failed"):
         p.read_available()
+
+
+def test_real_pyserial_on_a_pty() -> None:
+    """The default opener (pyserial, exclusive) and the kernel wait (select) on a pty."""
+    import os
+    import time
+
+    master, slave = os.openpty()
+    try:
+        port = LinuxSerialPort("pty", os.ttyname(slave), 115200)
+        os.write(master, b"\x90\x33")
+        deadline = time.monotonic() + 2.0
+        got = b""
+        while len(got) < 2 and time.monotonic() < deadline:
+            got += port.read_available()
+        assert got == b"\x90\x33"
+        os.write(master, b"\xee\x01")  # the reply is already there when the request goes out
+        assert port.request(b"\xaa\x00\x3d\x01\x0c", 2, 200_000_000) == b"\xee\x01"
+        assert os.read(master, 64) == b"\xaa\x00\x3d\x01\x0c"
+        t0 = time.monotonic()
+        with pytest.raises(BusTimeoutError):
+            port.request(b"\xaa\x01\x00\x01", 3, 30_000_000)
+        assert 0.025 <= time.monotonic() - t0 < 1.0  # waited in select, about the timeout
+        port.close()
+    finally:
+        os.close(master)
+        os.close(slave)

@@ -71,16 +71,16 @@ def test_ready_status_and_pings_from_ticks(listener, ft) -> None:
                         status_interval_ns=500_000_000)
     assert n.enabled and n.watchdog_usec == 200_000 and n.ping_interval_ns == 100_000_000
     sched.on_tick.append(n.on_tick)
+    sched.on_tick.append(lambda t: listener.poll())  # systemd reads as datagrams come
     n.ready("running idle", t_ns=clock.now_ns())
     sched.run_until(sched.t0_ns + 1_000_000_000)
-    # the listener stamps at receipt; every datagram is read at once here
     listener.poll()
     assert listener.ready
     assert listener.messages[0].fields == {"READY": "1", "STATUS": "running idle"}
     pings = n.pings
     assert pings == 10  # every 100 ms of loop time over 1 s
     statuses = [m.fields["STATUS"] for m in listener.messages if "STATUS" in m.fields][1:]
-    assert statuses == ["ticks ok", "ticks ok"]
+    assert statuses == ["ticks ok"]  # at +0.5 s; +1.0 s is the end of the run
 
 
 def test_pings_stop_with_the_loop_and_the_deadline_is_flagged(listener, ft) -> None:
@@ -105,9 +105,10 @@ def test_pings_stop_with_the_loop_and_the_deadline_is_flagged(listener, ft) -> N
     assert gaps and max(gaps) <= 200_000_000 / 2 + 10_000_000
     # the loop stops (a hang, or a crash): time goes on, no ping arrives
     before = len(listener.pings())
-    ft.t += 150_000_000
+    last_ping = listener.pings()[-1]
+    ft.t = last_ping + 150_000_000
     assert listener.poll() == [] and not listener.watchdog_expired()
-    ft.t += 150_000_000
+    ft.t = last_ping + 250_000_000  # past WATCHDOG_USEC (200 ms) since the last ping
     assert listener.poll() == []
     assert len(listener.pings()) == before
     assert listener.watchdog_expired()  # systemd would kill and restart the service now
@@ -135,6 +136,13 @@ def test_watchdog_for_another_pid_is_ignored(listener) -> None:
     assert n.pings == 0
 
 
-def test_send_errors_never_raise(tmp_path) -> None:
+def test_send_errors_never_raise_or_block(tmp_path, ft) -> None:
     n = SystemdNotifier(env={"NOTIFY_SOCKET": str(tmp_path / "gone.sock")})
     assert n.ready() is False and n.send_errors == 1
+    ls = NotifyListener(str(tmp_path / "full.sock"), now_ns=ft.now)  # nobody reads it
+    try:
+        n = SystemdNotifier(env=ls.env)
+        results = [n.status(f"line {i}") for i in range(200)]
+        assert results[0] and not all(results) and n.send_errors > 0
+    finally:
+        ls.close()
