@@ -1,12 +1,12 @@
 name: cell_internal_short
 description: >
-  A 1 ohm internal short appears on HV cell 40 during the acceleration; the power node's
+  A 0.2 ohm internal short appears on HV cell 40 during the acceleration; the power node's
   cell-fault detector flags it and sends its emergency frame with the cell index; the pod
   brakes, stops and opens the HV contactors.
 duration_s: 45
 seed: 4
 faults:
-  - {at_s: 5.0, kind: cell_internal_short, target: "hv:40", params: {resistance_ohm: 1.0}}
+  - {at_s: 5.0, kind: cell_internal_short, target: "hv:40", params: {resistance_ohm: 0.2}}
 expect:
   emergency: true
   reason: cell_internal_short
