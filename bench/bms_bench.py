@@ -10,6 +10,22 @@ firmware algorithms see only what a BQ76940-class monitor and a Hall current sen
 report: cell voltages with a per-channel static offset, white noise and 0.382 mV
 quantisation, and a pack current with noise and a small bias.
 
+Sections of the JSON:
+
+* ``soc``: 108-cell DEKF on a repeated pod profile (150-300 A accelerations of ~10 s,
+  coast, regenerative braking, station rests, occasional long rests). RMSE over all cells
+  and the whole run from a stored SOC with 1 % error; convergence from a 20 % low start
+  (prior sigma 20 %) with the true SOC in the top knee (~97 %, where the LFP OCV is
+  observable) and the BMS booting at rest before the runs, plus two harder variants
+  reported as they come (92 %: the shallow 90-95 % segment; 97 % but starting under load);
+  step cost of one all-cells update.
+* ``icc``: internal shorts of 0.5, 1, 2 and 5 ohm on a random cell, injected at a random
+  instant of the first pod run after a 150 s warm-up, over 50 seeds; latency from
+  injection to the first flag of that cell, observed for 20 s; false alarms over 10 h of
+  healthy runs and rests. Top level: the shipped configuration (1-4 Hz, the BQ76940's
+  250 ms ADC cycle being the ceiling); ``icc.fast_monitor_20hz``: the same detector allowed
+  to sample at 20 Hz, i.e. what a faster cell monitor would give.
+
 The benchmark is the only place that may import both the simulation and the firmware.
 """
 
@@ -189,8 +205,9 @@ def run_soc(
     return {"t_s": np.array(t_list), "err": np.array(err_list), "true": np.array(true_list)}
 
 
-def soc_step_cost_us(n_cells: int = 108, steps: int = 3000) -> float:
-    """Median-of-blocks cost of one all-cells DEKF step (perf_counter_ns)."""
+def soc_step_cost_us(n_cells: int = 108, steps: int = 3000, stat: str = "median") -> float:
+    """Cost of one all-cells DEKF step (perf_counter_ns over blocks of 100 steps): the
+    median block, or the fastest one (``stat="min"``, least disturbed by other load)."""
     rng = np.random.default_rng(7)
     est = SocDekf(n_cells, DekfConfig(), initial_soc=0.8)
     v = 3.3 + 0.002 * rng.standard_normal((steps, n_cells))
@@ -204,7 +221,7 @@ def soc_step_cost_us(n_cells: int = 108, steps: int = 3000) -> float:
         for k in range(b * block, (b + 1) * block):
             est.step(v[k], float(cur[k]), BQ_PERIOD_S)
         blocks.append((time.perf_counter_ns() - t0) / block / 1e3)
-    return float(np.median(blocks))
+    return float(np.min(blocks) if stat == "min" else np.median(blocks))
 
 
 def converge_time_s(t_s: np.ndarray, err: np.ndarray, tol: float = 0.02) -> np.ndarray:
@@ -298,7 +315,7 @@ def run_icc_fault(
     r_short_ohm: float,
     cfg: IccConfig,
     warmup_s: float = 150.0,
-    observe_s: float = 30.0,
+    observe_s: float = 20.0,
     sensors: SensorModel | None = None,
 ) -> IccRunResult:
     """A short of ``r_short_ohm`` on a random cell, injected at a random instant within the
@@ -477,6 +494,7 @@ def soc_section(quick: bool) -> dict[str, object]:
         "< 2 % from then to the end of the 900 s run; the headline is the slowest cell."
     )
     out["step_cost_us_all_cells"] = soc_step_cost_us()
+    out["step_cost_us_all_cells_min_block"] = soc_step_cost_us(stat="min")
     return out
 
 
@@ -499,14 +517,18 @@ def main(argv: list[str] | None = None) -> int:
 
     result = {
         "soc": soc,
-        "icc": {**icc_default, "fast_monitor_20hz": icc_fast},
+        "icc": {
+            **icc_default,
+            "config": "shipped IccConfig(): 1 Hz at rest .. 4 Hz moving (BQ76940 ADC cycle)",
+            "fast_monitor_20hz": {**icc_fast, "config": "IccConfig(rate_max_hz=20)"},
+        },
         "setup": {
             "cells": 108,
             "sim_dt_s": SIM_DT_S,
             "soc_sample_period_s": BQ_PERIOD_S,
             "sensors": SensorModel().__dict__,
             "icc_default_rate_hz": [IccConfig().rate_rest_hz, IccConfig().rate_max_hz],
-            "icc_fault_observation_s": 30.0,
+            "icc_fault_observation_s": 20.0,
             "icc_warmup_s": 150.0,
         },
         "targets": TARGETS,
@@ -554,7 +576,7 @@ def print_table(res: dict[str, object]) -> None:
         )
         for r, d in blk["per_resistance_ohm"].items():
             add(
-                f"  {r} ohm: flagged <= 1 s / <= 30 s",
+                f"  {r} ohm: flagged <= 1 s / <= 20 s",
                 f"{_fmt(d['detection_rate'])} / {_fmt(d['detected_within_observation'])}",
             )
         ok = blk["false_alarms"] == 0 and blk["nominal_hours"] >= TARGETS["icc_nominal_hours"]

@@ -401,9 +401,9 @@ class IccDetector:
             self._baseline = r.copy()
 
     def _residual_step(self, dev: np.ndarray, current_a: float, dt_s: float) -> np.ndarray:
-        """Advance the RLS model of each cell's deviation from the pack median and the
-        CUSUM on its normalised a-priori residual; returns the load-dependent part of the
-        deviation model's prediction (removed before the ICC)."""
+        """Advance the recursive model of each cell's deviation from the pack median and
+        the CUSUM on its a-priori residual; returns each cell's expected deviation (what
+        the ICC input has removed)."""
         cfg = self.config
         phi = self._regressors(current_a, dt_s)
         p = self._p
@@ -503,9 +503,7 @@ class IccDetector:
         self.samples += 1
         return self._result(icc if self.ring.ready else np.full_like(icc, np.nan), gate_open, new)
 
-    def _result(
-        self, icc: np.ndarray, gate_open: np.ndarray, new: list[FlaggedCell]
-    ) -> IccResult:
+    def _result(self, icc: np.ndarray, gate_open: np.ndarray, new: list[FlaggedCell]) -> IccResult:
         return IccResult(
             t_s=self.t_s,
             icc=icc,

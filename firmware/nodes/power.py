@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from firmware.bms.balancing import BalancingPolicy, make_groups
 from firmware.bms.icc import IccDetector
-from firmware.bms.soc_dekf import SocDekf
+from firmware.bms.soc_dekf import DekfConfig, SocDekf
 from firmware.runtime.node import Node, Task
 
 FAULT_BIT = {"OV": 0, "UV": 1, "OCD": 2, "SCD": 3, "OT": 4, "ICC": 5, "CRC": 6, "LOST": 7,
@@ -40,11 +41,17 @@ class PowerNode(Node):
         self.cell_temps = np.full(len(self.monitors) * 3, np.nan)
         self.soc_filter = SocDekf(self.hv_cells, initial_soc=0.5)
         self.icc = IccDetector(self.hv_cells)
+        self.balancer = BalancingPolicy(self.hv_cells, groups=make_groups(
+            self.hv_cells, cells_per_group=5, group_starts=self._group_starts()))
+        self.balance_cycle = 0
+        self.balance_errors = 0
         self.icc_due_ns = 0
         self.icc_last_ns: int | None = None
         self.icc_flag_methods: dict[int, str] = {}
         self.soc_initialised = False
-        self.lv_soc_filter = SocDekf(4, initial_soc=0.5)
+        # the LV pack's 10 Ah cells (sim_backend LV_CELL figures as the filter's nominal model)
+        self.lv_soc_filter = SocDekf(4, DekfConfig(capacity_ah=10.0, r0_ohm=3.5e-3,
+                                                   r1_ohm=1.8e-3), initial_soc=0.5)
         self.lv_initialised = False
         self.fault_bits = 0
         self.flagged_cell = 255
@@ -144,6 +151,7 @@ class PowerNode(Node):
             idx = int(np.argmax(v)) if vmax > self.cell_ov_v else int(np.argmin(v))
             self._fault("LIMIT", idx, t_ns, "cell_voltage_limit")
         self._run_icc(v, t_ns)
+        self._balance(v, t_ns)
         # SOC: start from the rest voltages, then the dual EKF every cycle
         if not self.soc_initialised:
             self.soc_filter.init_from_rest_voltages(v)
@@ -162,6 +170,47 @@ class PowerNode(Node):
             else:
                 self.lv_soc_filter.step(lvv, float(lv.current_a or 0.0), 0.25)
 
+    def _group_starts(self) -> list[int]:
+        """First pack cell of every BQ76940 balancing group (5 inputs per group; the cells a
+        monitor uses are spread over its groups by its ``cell_inputs`` mapping)."""
+        starts = []
+        for k, m in enumerate(self.monitors):
+            drv = self.devices.get(m)
+            inputs = list(getattr(drv, "cell_inputs", range(1, self.per_monitor + 1)))
+            seen = set()
+            for local, inp in enumerate(inputs):
+                g = (int(inp) - 1) // 5
+                if g not in seen:
+                    seen.add(g)
+                    starts.append(k * self.per_monitor + local)
+        return starts
+
+    def _balance(self, v: np.ndarray, t_ns: int) -> None:
+        """Passive balancing once a second: the policy picks the cells (never two adjacent
+        in a group, not above its temperature limit, only at rest or while charging); each
+        monitor gets its own cells' CELLBAL bits."""
+        self.balance_cycle = (self.balance_cycle + 1) % 4
+        if self.balance_cycle:
+            return
+        per = self.per_monitor
+        temps = np.repeat(np.nan_to_num(np.nanmax(
+            self.cell_temps.reshape(len(self.monitors), 3), axis=1), nan=25.0), per)
+        mask = self.balancer.select(v, temps, self.current_a)
+        if self.fault_bits:
+            mask[:] = False  # no bleeding with a fault active: keep the evidence, save energy
+        for k, m in enumerate(self.monitors):
+            drv = self.devices.get(m)
+            local = np.flatnonzero(mask[k * per:(k + 1) * per])
+            if drv is None or not drv.health.present:
+                continue
+            try:
+                drv.set_balancing(local.tolist())
+            except Exception as exc:  # noqa: BLE001 - a bus error or a refused mask
+                self.balance_errors += 1
+                self.log.debug("power: balancing %s failed: %s", m, exc)
+        self.balancing = mask
+        self.balancing_max = max(self.balancing_max, int(mask.sum()))
+
     def _run_icc(self, v: np.ndarray, t_ns: int) -> None:
         """Cell-fault detection at the rate the motion context asks for (1..4 Hz: the BQ
         ADC cycle is the ceiling); a flagged cell is an emergency with its index."""
@@ -179,8 +228,11 @@ class PowerNode(Node):
         for f in res.new_flags:
             self.icc_flag_methods[f.cell] = f.method
             self.flagged_cell = f.cell if self.flagged_cell == 255 else self.flagged_cell
-            bit = "ICC" if f.method == "icc" or f.method.startswith("res") else "LIMIT"
-            reason = "cell_internal_short" if bit == "ICC" else "cell_voltage_limit"
+            # ICC, the current-normalised residual and the differential limit all point at one
+            # cell dropping against its neighbours: an internal short; an absolute limit is a
+            # cell out of its voltage window
+            bit = "LIMIT" if f.method == "absolute" else "ICC"
+            reason = "cell_voltage_limit" if bit == "LIMIT" else "cell_internal_short"
             self._fault(bit, f.cell, t_ns, reason)
 
     def _drive_contactor(self, t_ns: int) -> None:

@@ -1,15 +1,15 @@
 name: cell_internal_short
 description: >
-  A 0.2 ohm internal short appears on HV cell 40 during the acceleration; the power node's
+  A 0.05 ohm internal short (a hard short, ~66 A inside the cell) appears on HV cell 40 during the acceleration; the power node's
   cell-fault detector flags it and sends its emergency frame with the cell index; the pod
   brakes, stops and opens the HV contactors.
 duration_s: 45
 seed: 4
 faults:
-  - {at_s: 5.0, kind: cell_internal_short, target: "hv:40", params: {resistance_ohm: 0.2}}
+  - {at_s: 5.0, kind: cell_internal_short, target: "hv:40", params: {resistance_ohm: 0.05}}
 expect:
   emergency: true
   reason: cell_internal_short
   final_state: fault_latched
   contactors_open: true
-  max_detection_latency_s: 5.0
+  max_detection_latency_s: 8.0

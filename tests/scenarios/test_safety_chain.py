@@ -28,6 +28,11 @@ def power_emergency():
     return SimRun(load_scenario("over_temperature")).run()
 
 
+@pytest.fixture(scope="module")
+def cell_short():
+    return SimRun(load_scenario("cell_internal_short")).run()
+
+
 def _states(result) -> list[str]:
     return [b for _t, _a, b, _why in result.summary["node_detail"]["vehicle"]["transitions"]]
 
@@ -70,7 +75,7 @@ def test_nominal_frame_rates_match_the_dictionary(nominal) -> None:
         assert counts[m.frame_id] == pytest.approx(expected, rel=0.1), m.name
 
 
-@pytest.mark.parametrize("which", ["heartbeat_loss", "power_emergency"])
+@pytest.mark.parametrize("which", ["heartbeat_loss", "power_emergency", "cell_short"])
 def test_fault_ends_in_emergency_braking_then_latched_with_contactors_open(
         which, request) -> None:
     result = request.getfixturevalue(which)
@@ -105,3 +110,12 @@ def test_power_emergency_frame_reaches_the_vehicle(power_emergency) -> None:
     # the vehicle's next tick
     lat = f["brake_cmd_t_s"] - f["detected_t_s"]
     assert 0.0 < lat <= 0.011
+
+
+def test_internal_short_names_the_cell(cell_short) -> None:
+    s = cell_short.summary
+    assert s["emergency"]["reason"] == "cell_internal_short"
+    assert s["emergency"]["sender"] == "power"
+    faults = s["bms"]["faults"]
+    assert faults and all(f["detail"] == 40 for f in faults)  # the shorted cell, 0-based
+    assert s["node_detail"]["power"]["flagged_cell"] == 40
