@@ -194,8 +194,34 @@ class Telemetry:
         self.nodes = {n.name: n for n in asm.nodes}
         self.rows: list[tuple[float, ...]] = []
         self._next = 0
+        self._next_soc = 0
+        self.soc_sq_sum = 0.0
+        self.soc_n = 0
+        self.soc_max_err = 0.0
+
+    def _sample_soc(self, t_ns: int) -> None:
+        if t_ns < self._next_soc:
+            return
+        self._next_soc = t_ns + 1_000_000_000
+        power = self.nodes.get("power")
+        pack = self.asm.sim.world.parts.get("pack_hv")
+        if power is None or pack is None or not getattr(power, "soc_initialised", False):
+            return
+        import numpy as np
+
+        err = (np.asarray(power.soc_filter.soc) - pack.pack.true_soc()) * 100.0
+        self.soc_sq_sum += float(np.sum(err * err))
+        self.soc_n += err.size
+        self.soc_max_err = max(self.soc_max_err, float(np.max(np.abs(err))))
+
+    def soc(self) -> dict[str, float]:
+        if not self.soc_n:
+            return {}
+        return {"rmse_pct": round((self.soc_sq_sum / self.soc_n) ** 0.5, 4),
+                "max_error_pct": round(self.soc_max_err, 4)}
 
     def sample(self, t_ns: int) -> None:
+        self._sample_soc(t_ns)
         if t_ns < self._next:
             return
         self._next = t_ns + 10_000_000
@@ -299,6 +325,8 @@ def build_summary(sc: Scenario, asm: Any, wall_s: float, injector: FaultInjector
             est["strips_missed"] = nav.estimate.strips_missed
         if est:
             summary["estimation"] = est
+    if telemetry is not None and telemetry.soc():
+        summary["soc"] = telemetry.soc()
     power = nodes_by_name.get("power")
     if power is not None and hasattr(power, "soc_filter"):
         summary["bms"] = {k: v for k, v in power.summary().items()

@@ -46,6 +46,13 @@ def test_nominal_run_accelerates_coasts_brakes_and_stops(nominal) -> None:
     assert 0 < s["stop_position_m"] < 1250 and s["track_end_margin_m"] >= 50
     assert s["max_speed_mps"] == pytest.approx(25.0, abs=1.0)
     assert s["hv_contactor_closed"] is True
+    assert set(s["soc"]) == {"rmse_pct", "max_error_pct"} and 0 < s["soc"]["rmse_pct"] < 10
+    assert set(s["bms"]) == {"faults", "balancing_cells_max", "min_cell_v", "max_cell_v",
+                             "max_temp_c"} and s["bms"]["faults"] == []
+    assert 3.0 < s["bms"]["min_cell_v"] < s["bms"]["max_cell_v"] < 3.5
+    est = s["estimation"]
+    assert est["strips_missed"] == 0 and est["strips_seen"] >= 35
+    assert est["position_rmse_m"] < 0.5 and est["max_position_error_m"] < 2.0
 
 
 def test_nominal_every_sensor_on_the_bus_and_fresh(nominal) -> None:
