@@ -55,11 +55,16 @@ from typing import Any, ClassVar
 
 from drivers.base import Driver, DriverError
 from hal.errors import WrongDeviceError
-from hal.regmap import Reg, RegisterMap, RegisterTransport, register_transport
+from hal.regmap import (
+    POINTER_STRIDE,
+    PointerTransport,
+    Reg,
+    RegisterMap,
+    register_transport,
+)
 
 # pointer values [SF §4]
 PTR_TEMP, PTR_CONF, PTR_THYST, PTR_TOS = 0x00, 0x01, 0x02, 0x03
-POINTER_STRIDE = 2
 
 # Conf bits [SF §4]
 CONF_SHUTDOWN = 0x01
@@ -92,20 +97,6 @@ VARIANTS: dict[str, Variant] = {
     "lm75a": Variant(bits=11, shift=5, lsb_c=0.125),  # [SF §4], [LM75A-DS p8]
     "lm75": Variant(bits=9, shift=7, lsb_c=0.5),  # [BMS §5]
 }
-
-
-class PointerTransport:
-    """Register transport for pointer-addressed chips: one pointer value per register."""
-
-    def __init__(self, inner: RegisterTransport, stride: int = POINTER_STRIDE) -> None:
-        self.inner = inner
-        self.stride = stride
-
-    def read(self, addr: int, length: int) -> bytes:
-        return self.inner.read(addr // self.stride, length)
-
-    def write(self, addr: int, data: bytes) -> None:
-        self.inner.write(addr // self.stride, data)
 
 
 REGS = (

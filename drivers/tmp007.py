@@ -55,7 +55,13 @@ from typing import Any, ClassVar
 
 from drivers.base import Driver, DriverError
 from hal.errors import WrongDeviceError
-from hal.regmap import Reg, RegisterMap, RegisterTransport, register_transport
+from hal.regmap import (
+    POINTER_STRIDE,
+    PointerTransport,
+    Reg,
+    RegisterMap,
+    register_transport,
+)
 
 MANUFACTURER_ID = 0x5449  # "TI" [SF §3.1]
 DEVICE_ID = 0x0078  # [SF §3.1]
@@ -89,24 +95,6 @@ CR_AVERAGES = {0: 1, 1: 2, 2: 4, 3: 8, 4: 16, 5: 1, 6: 2, 7: 4}
 TEMP_LSB_C = 0.03125  # [SF §3.5]
 TEMP_SHIFT = 2  # 14-bit value in bits 15:2 [SF §3.5]
 
-#: ``RegisterMap`` numbers registers by byte address, so a 2-byte register at pointer 0x01
-#: would overlap pointer 0x02. The TMP007 has one pointer value per 16-bit register, so the
-#: map holds register ``p`` at ``p * POINTER_STRIDE`` and ``PointerTransport`` divides back.
-POINTER_STRIDE = 2
-
-
-class PointerTransport:
-    """Register transport for pointer-addressed chips: one pointer value per register."""
-
-    def __init__(self, inner: RegisterTransport, stride: int = POINTER_STRIDE) -> None:
-        self.inner = inner
-        self.stride = stride
-
-    def read(self, addr: int, length: int) -> bytes:
-        return self.inner.read(addr // self.stride, length)
-
-    def write(self, addr: int, data: bytes) -> None:
-        self.inner.write(addr // self.stride, data)
 
 
 def _word(name: str, pointer: int, **kw: Any) -> Reg:

@@ -181,6 +181,27 @@ class SpiRegisterTransport:
         self.dev.transfer(bytes(tx))
 
 
+#: ``RegisterMap`` numbers registers by byte address, so a 2-byte register at pointer 0x01
+#: would overlap pointer 0x02. Pointer-addressed chips (TMP007, LM75A: one pointer value per
+#: register, whatever its width) keep register ``p`` at ``p * POINTER_STRIDE`` in the map and
+#: talk through ``PointerTransport``, which divides the address back.
+POINTER_STRIDE = 2
+
+
+class PointerTransport:
+    """Register transport for pointer-addressed chips: one pointer value per register."""
+
+    def __init__(self, inner: RegisterTransport, stride: int = POINTER_STRIDE) -> None:
+        self.inner = inner
+        self.stride = stride
+
+    def read(self, addr: int, length: int) -> bytes:
+        return self.inner.read(addr // self.stride, length)
+
+    def write(self, addr: int, data: bytes) -> None:
+        self.inner.write(addr // self.stride, data)
+
+
 class RegisterMap:
     """Named register access with access checks, paging and a write cache.
 

@@ -108,3 +108,23 @@ def test_crc8_and_bq_framing_vectors() -> None:
     assert two == bytes([0x05, 0x40, 0x24, 0x0B, crc8([0x0B])])
     with pytest.raises(CrcError):
         f.unframe_read(0x08, bytes([0x40, 0x86]))
+
+
+def test_pointer_transport_maps_word_registers_to_pointer_values() -> None:
+    from hal.regmap import POINTER_STRIDE, PointerTransport
+
+    seen: list[tuple[str, int, int]] = []
+
+    class Inner:
+        def read(self, addr: int, length: int) -> bytes:
+            seen.append(("r", addr, length))
+            return bytes([0x12, 0x34])
+
+        def write(self, addr: int, data: bytes) -> None:
+            seen.append(("w", addr, len(data)))
+
+    regs = [Reg("a", 0x01 * POINTER_STRIDE, 2), Reg("b", 0x02 * POINTER_STRIDE, 2)]
+    rm = RegisterMap(PointerTransport(Inner()), regs, byte_order="big")  # no overlap
+    assert rm.read("b") == 0x1234
+    rm.write("a", 0xBEEF)
+    assert seen == [("r", 0x02, 2), ("w", 0x01, 2)]
