@@ -47,6 +47,13 @@ def test_run_directory_and_summary_keys(short_run: Path) -> None:
     assert s["duration_s"] == 3 and s["can"]["frames"] > 0
 
 
+def test_telemetry_csv_has_truth_and_estimates(short_run: Path) -> None:
+    lines = (short_run / "telemetry.csv").read_text().splitlines()
+    assert lines[0].startswith("t_s,x_true_m,v_true_mps")
+    assert len(lines) == 1 + 300  # 3 s every 10 ms
+    assert all(len(r.split(",")) == len(lines[0].split(",")) for r in lines[1:])
+
+
 def test_can_log_reads_back_with_python_can(short_run: Path) -> None:
     msgs = list(can.LogReader(str(short_run / "can.blf")))
     s = json.loads((short_run / "summary.json").read_text())

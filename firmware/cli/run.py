@@ -74,10 +74,11 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 class RunResult:
     def __init__(self, summary: dict[str, Any], can_log: list[can.Message],
-                 failed: list[str]) -> None:
+                 failed: list[str], telemetry: Telemetry | None = None) -> None:
         self.summary = summary
         self.can_log = can_log
         self.failed_expectations = failed
+        self.telemetry = telemetry
 
 
 class SimRun:
@@ -142,7 +143,7 @@ class SimRun:
         for node in asm.nodes:
             if node.bus is not None:
                 node.bus.shutdown()
-        return RunResult(summary, list(asm.sim.can.log), failed)
+        return RunResult(summary, list(asm.sim.can.log), failed, self.telemetry)
 
 
 class FaultInjector:
@@ -416,6 +417,11 @@ def write_run_dir(out: Path, result: RunResult) -> None:
         for m in result.can_log:
             w.on_message_received(m)
     (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2, sort_keys=True) + "\n")
+    if result.telemetry is not None:
+        with (tmp / "telemetry.csv").open("w") as fh:  # truth against estimates, every 10 ms
+            fh.write(",".join(Telemetry.FIELDS) + "\n")
+            for row in result.telemetry.rows:
+                fh.write(",".join(f"{v:.6g}" for v in row) + "\n")
     if out.exists():
         out.rmdir()
     os.replace(tmp, out)
