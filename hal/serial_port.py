@@ -22,17 +22,3 @@ class SerialPort(Protocol):
         """
         ...
 
-
-def read_exact(port: SerialPort, length: int, pump_limit: int = 1) -> bytes:
-    """Read what is available, up to ``length`` bytes (helper for request/response drivers).
-
-    Request/response protocols over a serial port go through ``SerialPort.request``
-    implementations where the backend can block with a timeout; this helper only joins
-    what is already there.
-    """
-    data = b""
-    for _ in range(pump_limit):
-        data += port.read_available()
-        if len(data) >= length:
-            break
-    return data

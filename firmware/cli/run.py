@@ -19,9 +19,6 @@ from boards.schema import BoardFileError
 from firmware.runtime.scheduler import Scheduler
 from firmware.scenario import Scenario, ScenarioError, builtin_names, load_scenario
 
-WALL_FIELDS = ("wall_s", "realtime_factor")
-WALL_NODE_FIELDS = ("tick_cost_us_p50", "tick_cost_us_p99", "load_pct")
-
 
 class InputError(Exception):
     """Bad user input: reported as one line with exit status 2."""

@@ -26,7 +26,6 @@ class FrontModule(Node):
         self.alarm_samples = int(c.get("alarm_samples", 3))
         self._hot = 0
         self._low = 0
-        self._counters: dict[str, int] = {}
         self.probe_devices()
         super().setup()
 
@@ -46,15 +45,6 @@ class FrontModule(Node):
             Task("send_env", 10, 200, self._send_env, "tx"),
         ]
         return tasks
-
-    def _count(self, name: str) -> int:
-        c = (self._counters.get(name, 0) + 1) & 0xFF
-        self._counters[name] = c
-        return c
-
-    def _fresh(self, topic: str, t_ns: int, max_age_ns: int) -> Any:
-        age = self.topics.age_ns(topic, t_ns)
-        return self.topics.get(topic) if age is not None and age <= max_age_ns else None
 
     def _alarms(self, t_ns: int) -> None:
         tmp = self._fresh("tmp007", t_ns, 2_000_000_000)

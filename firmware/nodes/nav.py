@@ -61,7 +61,6 @@ class NavigationController(Node):
         self.estimate: PoseEstimate | None = None
         self.paper_estimate: PoseEstimate | None = None
         self.estimates: list[tuple[int, float, float, float, float, float, float]] = []
-        self._counters: dict[str, int] = {}
         self.subscribe("REAR_IMU", self._on_rear_imu)
         self.subscribe("REAR_IMU_QUAT", self._on_rear_quat)
         self.subscribe("REAR_ODOMETRY", self._on_odometry)
@@ -174,11 +173,6 @@ class NavigationController(Node):
             self.raise_emergency(reason, 0, t_ns)
 
     # transmit -----------------------------------------------------------------------------
-    def _count(self, name: str, mod: int = 256) -> int:
-        c = (self._counters.get(name, 0) + 1) % mod
-        self._counters[name] = c
-        return c
-
     @staticmethod
     def _clip(v: float, lo: float, hi: float, step: float) -> float:
         return min(max(round(v / step) * step, lo), hi)

@@ -61,7 +61,6 @@ class PowerNode(Node):
         self.contactor_cmd = True
         self.last_soc_t: int | None = None
         self.current_a = 0.0
-        self._counters: dict[str, int] = {}
         self._cell_block = 0
         self.min_cell_seen = float("inf")
         self.max_cell_seen = float("-inf")
@@ -241,11 +240,6 @@ class PowerNode(Node):
             k.command(self.contactor_cmd, t_ns)
 
     # transmit -----------------------------------------------------------------------------
-    def _count(self, name: str) -> int:
-        c = (self._counters.get(name, 0) + 1) & 0xFF
-        self._counters[name] = c
-        return c
-
     def _contactor_closed(self) -> bool:
         s = self.topics.get("hv_contactor")
         return bool(s.closed) if s is not None else self.contactor_cmd

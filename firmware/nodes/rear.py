@@ -12,8 +12,6 @@ from typing import Any
 
 from firmware.runtime.node import Node, Task
 
-STALE_NS = 50_000_000
-
 
 class RearModule(Node):
     tick_hz = 100
@@ -24,7 +22,6 @@ class RearModule(Node):
         self.min_internal_pa = float(c.get("min_internal_pressure_pa", 70_000.0))
         self.alarm_samples = int(c.get("alarm_samples", 3))
         self._low = 0
-        self._counters: dict[str, int] = {}
         self.strip_events_sent = 0
         self.probe_devices()
         super().setup()
@@ -43,15 +40,6 @@ class RearModule(Node):
             Task("send_pressure", 10, 200, self._send_pressure, "tx"),
         ]
         return tasks
-
-    def _count(self, name: str, mod: int = 256) -> int:
-        c = (self._counters.get(name, 0) + 1) % mod
-        self._counters[name] = c
-        return c
-
-    def _fresh(self, topic: str, t_ns: int, max_age_ns: int = STALE_NS) -> Any:
-        age = self.topics.age_ns(topic, t_ns)
-        return self.topics.get(topic) if age is not None and age <= max_age_ns else None
 
     def _health(self, name: str, fresh: Any) -> int:
         h = self.device_health(name)

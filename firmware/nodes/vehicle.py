@@ -61,7 +61,6 @@ class VehicleController(Node):
         self.torque_cmd_nm = 0.0
         self.front_env_frames = 0
         self.operator_cmds: list[tuple[int, str]] = []
-        self._counters: dict[str, int] = {}
         for name in ("HB_NAV", "HB_FRONT", "HB_REAR", "HB_POWER", "HB_MC"):
             self.subscribe(name, self._heartbeat_handler(name[3:].lower()))
         for name in EMCY_SENDERS:
@@ -251,11 +250,6 @@ class VehicleController(Node):
                 self.sm.go(S.STOPPED, t_ns, "standstill")
 
     # transmit -----------------------------------------------------------------------------
-    def _count(self, name: str, mod: int = 256) -> int:
-        c = (self._counters.get(name, 0) + 1) % mod
-        self._counters[name] = c
-        return c
-
     def _send_mc(self, t_ns: int) -> None:
         self.send("VC_MOTOR_CMD", {
             "mode": 1 if self.motor_enabled else 0,

@@ -79,6 +79,7 @@ class Node:
         self.fault_events: list[tuple[int, str, int]] = []
         self._active_emergencies: dict[str, int] = {}
         self._emcy_counter = 0
+        self._frame_counters: dict[str, int] = {}
 
     # setup --------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -166,6 +167,17 @@ class Node:
                 self.topics.publish(dev_name, sample, t_ns)
 
         return Task(f"poll_{dev_name}", rate_hz, budget_us, run, "poll")
+
+    def _count(self, name: str, mod: int = 256) -> int:
+        """Rolling frame counter per message (or per stream), 1, 2, ... mod-1, 0, ..."""
+        c = (self._frame_counters.get(name, 0) + 1) % mod
+        self._frame_counters[name] = c
+        return c
+
+    def _fresh(self, topic: str, t_ns: int, max_age_ns: int = 50_000_000) -> Any:
+        """The topic's value if it was published within ``max_age_ns``, else None."""
+        age = self.topics.age_ns(topic, t_ns)
+        return self.topics.get(topic) if age is not None and age <= max_age_ns else None
 
     def device_health(self, dev_name: str) -> int:
         """2-bit health code of a device for CAN frames (3 = missing or not fitted)."""
