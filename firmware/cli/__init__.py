@@ -26,6 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="run directory (default runs/<UTC time>-<scenario>)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to wall time")
     p.add_argument("--board", help="board file (linux backend)")
+    p.add_argument("--can", metavar="INTERFACE:CHANNEL",
+                   help="sim backend, hybrid mode: sim physics and device models, but each node "
+                        "in its own process on this python-can bus (e.g. socketcan:vcan0)")
     p.add_argument("--list-scenarios", action="store_true", help="print built-in scenarios")
     p.add_argument("--quiet", action="store_true", help="no summary table")
     p.add_argument("-v", "--verbose", action="store_true")
