@@ -77,12 +77,27 @@ def _sim_handle(pod: Any, board: BoardFile, dev: DeviceCfg, model: Any) -> Any:
     raise BoardFileError(f"{board.board}: device {dev.name}: unsupported transport {kind}")
 
 
-def build_sim(seed: int, board_names: list[str] | None = None,
+NODE_ORDER = {"power": 0, "rear": 1, "front": 2, "nav": 3, "vehicle": 4}
+
+
+@dataclass
+class SimNodeParts:
+    """One node's share of a simulated pod: its config and its mounted sim handles."""
+
+    board: BoardFile
+    node: str
+    config: dict[str, Any]
+    devices: list[tuple[DeviceCfg, Any]]
+
+
+def mount_sim(seed: int, board_names: list[str] | None = None,
               world_config: dict[str, Any] | None = None, pacer: Any = None,
-              node_params: dict[str, dict[str, Any]] | None = None) -> Assembly:
-    """All five boards' nodes on one simulated pod. ``world_config`` (plain data: track,
-    pod, packs, profile) configures the world, its packs and peers before devices are
-    mounted."""
+              node_params: dict[str, dict[str, Any]] | None = None,
+              ) -> tuple[Any, list[BoardFile], MessageDictionary, list[SimNodeParts], Any]:
+    """The simulated pod with every board's device models mounted on its buses: the pod,
+    the boards, the dictionary, each node's parts (in board-file order) and the world
+    parts. ``world_config`` (plain data: track, pod, packs, profile) configures the world,
+    its packs and peers before devices are mounted."""
     from sim_backend.models.registry import model_classes
     from sim_backend.pod import SimPod
     from sim_backend.setup import configure_world
@@ -91,28 +106,40 @@ def build_sim(seed: int, board_names: list[str] | None = None,
     dictionary = MessageDictionary()
     pod = SimPod(seed=seed, bitrate=dictionary.bitrate, pacer=pacer)
     pod_parts = configure_world(pod, dict(world_config or {}))
-    drivers = driver_classes()
     models = model_classes()
-    nodes: list[Node] = []
+    parts: list[SimNodeParts] = []
     for board in boards:
         for node_name in board.nodes:
-            devices: dict[str, Any] = {}
+            mounted = []
             for dev in board.devices:
                 if dev.node != node_name:
                     continue
                 target = f"{node_name}.{dev.name}"
                 model = models[dev.compatible](pod.world, target, dict(dev.model))
                 pod.add_model(target, model)
-                handle = _sim_handle(pod, board, dev, model)
-                devices[dev.name] = drivers[dev.compatible](dev.name, handle, dict(dev.params))
+                mounted.append((dev, _sim_handle(pod, board, dev, model)))
             params = dict(board.node.get(node_name).params) if node_name in board.node else {}
             params.update((node_params or {}).get(node_name, {}))
-            ctx = NodeContext(name=node_name, clock=pod.clock, can_bus=pod.can_bus_for(node_name),
-                              dictionary=dictionary, devices=devices, config=params,
-                              log=logging.getLogger(f"pod.{node_name}"))
-            nodes.append(NODE_CLASSES[node_name](ctx))
-    order = {"power": 0, "rear": 1, "front": 2, "nav": 3, "vehicle": 4}
-    nodes.sort(key=lambda n: order.get(n.name, 9))
+            parts.append(SimNodeParts(board, node_name, params, mounted))
+    return pod, boards, dictionary, parts, pod_parts
+
+
+def build_sim(seed: int, board_names: list[str] | None = None,
+              world_config: dict[str, Any] | None = None, pacer: Any = None,
+              node_params: dict[str, dict[str, Any]] | None = None) -> Assembly:
+    """All five boards' nodes on one simulated pod, one lockstep clock, one CAN wire."""
+    pod, boards, dictionary, parts, pod_parts = mount_sim(seed, board_names, world_config,
+                                                          pacer, node_params)
+    drivers = driver_classes()
+    nodes: list[Node] = []
+    for part in parts:
+        devices = {dev.name: drivers[dev.compatible](dev.name, handle, dict(dev.params))
+                   for dev, handle in part.devices}
+        ctx = NodeContext(name=part.node, clock=pod.clock, can_bus=pod.can_bus_for(part.node),
+                          dictionary=dictionary, devices=devices, config=part.config,
+                          log=logging.getLogger(f"pod.{part.node}"))
+        nodes.append(NODE_CLASSES[part.node](ctx))
+    nodes.sort(key=lambda n: NODE_ORDER.get(n.name, 9))
     return Assembly(clock=pod.clock, nodes=nodes, boards=boards, sim=pod,
                     extras={"parts": pod_parts})
 

@@ -254,9 +254,18 @@ class LinuxCanBus(can.BusABC):
             raise DeviceNotFoundError(
                 f"CAN {channel}: no such interface (device-tree overlay loaded? "
                 "'ip link show' lists it?)")
+        extra: dict[str, Any] = {}
+        bus_channel = channel
+        if interface == "udp_multicast" and "@" in channel:
+            # GROUP@PORT: the port isolates runs sharing a host (every socket bound to the
+            # port sees every group joined on it)
+            bus_channel, _, port = channel.partition("@")
+            if not port.isdigit() or not 0 < int(port) < 65536:
+                raise DeviceNotFoundError(f"CAN {channel}: port must be 1..65535")
+            extra["port"] = int(port)
         try:
-            inner = can.Bus(interface=interface, channel=channel, fd=fd,
-                            receive_own_messages=receive_own_messages)
+            inner = can.Bus(interface=interface, channel=bus_channel, fd=fd,
+                            receive_own_messages=receive_own_messages, **extra)
         except OSError as exc:
             code = exc.errno
             if code in (errno.ENODEV, errno.ENXIO, errno.ENOENT):
@@ -453,7 +462,10 @@ class LinuxCanBus(can.BusABC):
 
 @dataclass(frozen=True)
 class CanSpec:
-    """A ``--can`` style spec: ``socketcan:vcan0``, ``virtual:test``."""
+    """A ``--can`` style spec: ``socketcan:vcan0``, ``virtual:test``, or
+    ``udp_multicast:239.74.163.2@43200`` (python-can's multicast bus, group and optional
+    port: several processes on a host with no SocketCAN, as in the hybrid-mode tests of
+    ``make test``)."""
 
     interface: str
     channel: str
@@ -464,8 +476,9 @@ class CanSpec:
         if not sep or not iface or not channel:
             raise ValueError(f"CAN spec {spec!r}: expected INTERFACE:CHANNEL, e.g. "
                              "socketcan:vcan0")
-        if iface not in ("socketcan", "virtual"):
-            raise ValueError(f"CAN spec {spec!r}: interface must be socketcan or virtual")
+        if iface not in ("socketcan", "virtual", "udp_multicast"):
+            raise ValueError(f"CAN spec {spec!r}: interface must be socketcan, virtual or "
+                             "udp_multicast")
         return CanSpec(iface, channel)
 
 

@@ -1,0 +1,301 @@
+"""``hil-run --can INTERFACE:CHANNEL``: the hybrid run.
+
+The host keeps the simulated world, device models and peers and drives the lockstep time;
+each of the five nodes runs in its own process (multiprocessing, spawn) with its CAN on a
+real python-can bus. Per tick the host advances the world, forwards the peers' frames to the
+real bus, then tells each due node "tick at t" in the fixed node order and serves that
+node's device calls until it answers "done"; the frames the node sent are then gatewayed
+onto the simulated wire. The nodes' own CAN traffic never passes through the host: it goes
+node to node through the kernel (SocketCAN) or python-can's multicast bus.
+
+Not deterministic byte for byte (the real bus delivers frames when the kernel does), but the
+physics, the device models and the firmware are the same code as ``--backend sim``. Faults
+on the simulated CAN controllers (``can_bus_off``, ``can_babbler``, ``can_frame_loss``) are
+refused: the nodes' controllers here are real.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from firmware.cli.summary import build_summary, check_expectations, node_report
+from firmware.scenario import Scenario
+from hal.errors import HalError
+
+log = logging.getLogger("hil-run.hybrid")
+
+#: faults that act on a simulated CAN controller, which hybrid mode does not have
+SIM_CAN_FAULTS = frozenset({"can_bus_off", "can_babbler", "can_frame_loss"})
+#: what the host may set on a node through its tick message (the node-level faults)
+NODE_SETTABLE = frozenset({"heartbeat_enabled", "hung"})
+
+
+class HybridError(Exception):
+    """A node process failed to start or the real bus could not be opened."""
+
+
+# --------------------------------------------------------------------------- node side
+
+
+def node_process_main(spec: Any, conn: Any, can_spec: str, log_level: int) -> None:
+    """Entry point of one node's process: build, then answer the host until "finish"."""
+    import logging as _logging
+
+    from boards.hybrid_build import build_hybrid_node
+    from firmware.runtime.scheduler import Scheduler
+    from hal.remote import RemoteLink
+
+    _logging.basicConfig(level=log_level, format=f"%(levelname)s {spec.node}: %(message)s")
+    try:
+        node, clock = build_hybrid_node(spec, RemoteLink(conn), can_spec)
+    except Exception as exc:  # noqa: BLE001 - reported to the host as one line
+        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        return
+    sched = None
+    try:
+        while True:
+            msg = conn.recv()
+            if msg[0] == "setup":
+                clock.sleep_until(msg[1])
+                node.setup()
+                sched = Scheduler(clock, [node], cost_ns=time.perf_counter_ns)
+                conn.send(("ready", node.tick_hz))
+            elif msg[0] == "tick":
+                for attr, value in msg[2]:
+                    if attr in NODE_SETTABLE:
+                        setattr(node, attr, value)
+                assert sched is not None
+                sched.run_until(msg[1] + 1)  # exactly the tick due at msg[1]
+                conn.send(("done", _pose(node)))
+            elif msg[0] == "finish":
+                conn.send(("report", node_report(node)))
+                return
+    except (EOFError, BrokenPipeError):
+        return  # the host went away: nothing left to report to
+    finally:
+        if node.bus is not None:
+            node.bus.shutdown()
+
+
+def _pose(node: Any) -> tuple[float, ...] | int | None:
+    """What the host's telemetry samples from this node after each tick."""
+    est = getattr(node, "estimate", None)
+    pap = getattr(node, "paper_estimate", None)
+    if est is not None or pap is not None:
+        nan = float("nan")
+        return (est.position_m if est else nan, est.velocity_mps if est else nan,
+                est.accel_mps2 if est else nan, pap.position_m if pap else nan,
+                pap.velocity_mps if pap else nan, pap.accel_mps2 if pap else nan)
+    sm = getattr(node, "sm", None)
+    return int(sm.state) if sm is not None else None
+
+
+# --------------------------------------------------------------------------- host side
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    proc: Any
+    conn: Any
+    period_ns: int = 0
+    next_ns: int = 0
+    crashed: str | None = None
+    pending: list[tuple[str, Any]] | None = None
+    io_calls: int = 0
+
+
+class NodeHandle:
+    """What the fault injector sets on a node; delivered with the node's next tick."""
+
+    def __init__(self, np_: NodeProcess) -> None:
+        self._np = np_
+
+    @property
+    def name(self) -> str:
+        return self._np.name
+
+    def __setattr__(self, attr: str, value: Any) -> None:
+        if attr == "_np":
+            object.__setattr__(self, attr, value)
+            return
+        if attr not in NODE_SETTABLE:
+            raise AttributeError(f"hybrid node {self._np.name}: cannot set {attr}")
+        if self._np.pending is None:
+            self._np.pending = []
+        self._np.pending.append((attr, value))
+
+
+class HybridRun:
+    """One scenario with the nodes in their own processes on a real CAN bus."""
+
+    def __init__(self, scenario: Scenario, can_spec: str, node_params: dict[str, Any],
+                 world_config: dict[str, Any], reply_timeout_s: float = 300.0) -> None:
+        self.scenario = scenario
+        self.can_spec = can_spec
+        self.node_params = node_params
+        self.world_config = world_config
+        self.reply_timeout_s = reply_timeout_s
+
+    def run(self) -> Any:
+        from boards.hybrid_build import build_hybrid_host
+        from firmware.cli.run import FaultInjector, InputError, RunResult
+
+        sc = self.scenario
+        refused = sorted({f.kind for f in sc.faults} & SIM_CAN_FAULTS)
+        if refused:
+            raise InputError(f"faults {', '.join(refused)} act on simulated CAN controllers; "
+                             f"with --can {self.can_spec} the nodes' controllers are real")
+        try:
+            host = build_hybrid_host(sc.seed, self.world_config, self.node_params)
+            gateway = host.open_gateway(self.can_spec)
+        except (OSError, ValueError, HalError) as exc:
+            raise InputError(f"--can {self.can_spec}: {exc}") from None
+        procs: list[NodeProcess] = []
+        try:
+            ctx = mp.get_context("spawn")
+            level = logging.getLogger().getEffectiveLevel()
+            for spec in host.specs:
+                parent, child = ctx.Pipe()
+                p = ctx.Process(target=node_process_main, name=f"pod-{spec.node}",
+                                args=(spec, child, self.can_spec, level), daemon=True)
+                p.start()
+                child.close()
+                procs.append(NodeProcess(spec.node, p, parent))
+            asm = _HostView(host, [NodeHandle(n) for n in procs])
+            injector = FaultInjector(asm, sc)
+            injector.schedule_all()
+            for n in procs:
+                reply = self._exchange(host, n, ("setup", 0))
+                if reply is None or reply[0] != "ready":
+                    why = n.crashed or (reply[1] if reply else "no reply")
+                    raise HybridError(f"node {n.name} did not start: {why}")
+                n.period_ns = 1_000_000_000 // int(reply[1])
+            telemetry = PoseTelemetry(host.pod)
+            t_end = int(round(sc.duration_s * 1e9))
+            wall0 = time.perf_counter()
+            self._lockstep(host, gateway, procs, telemetry, t_end)
+            wall = time.perf_counter() - wall0
+            reports = [self._finish(host, n) for n in procs]
+        except HybridError as exc:
+            raise InputError(str(exc)) from None
+        finally:
+            for n in procs:
+                if n.proc.is_alive():
+                    n.proc.join(timeout=5)
+                if n.proc.is_alive():
+                    n.proc.terminate()
+            gateway.shutdown()
+        summary = build_summary(sc, reports, host.pod, wall, injector.records, telemetry)
+        summary["hybrid"] = {"can": self.can_spec,
+                             "gateway_frames_to_sim": gateway.to_sim,
+                             "gateway_frames_to_real": gateway.to_real,
+                             "gateway_errors": gateway.real_errors,
+                             "device_calls": {n.name: n.io_calls for n in procs}}
+        failed = check_expectations(sc, summary, {m.arbitration_id for m in host.pod.can.log},
+                                    host.dictionary)
+        return RunResult(summary, list(host.pod.can.log), failed, None)
+
+    def _lockstep(self, host: Any, gateway: Any, procs: list[NodeProcess],
+                  telemetry: PoseTelemetry, t_end: int) -> None:
+        clock = host.pod.clock
+        while True:
+            live = [n for n in procs if n.crashed is None]
+            t = min((n.next_ns for n in live), default=t_end)
+            if t >= t_end:
+                break
+            clock.sleep_until(t)
+            gateway.pump_sim_to_real()
+            for n in live:
+                if n.next_ns != t:
+                    continue
+                cmds, n.pending = n.pending or [], None
+                reply = self._exchange(host, n, ("tick", t, cmds))
+                n.next_ns = t + n.period_ns
+                if reply is not None and reply[0] == "done":
+                    telemetry.note(n.name, reply[1])
+                gateway.pump_real_to_sim()
+            telemetry.sample(t)
+        clock.sleep_until(t_end)
+
+    def _exchange(self, host: Any, n: NodeProcess, msg: tuple[Any, ...]) -> tuple[Any, ...] | None:
+        """Send ``msg``; serve the node's device calls until its answer. A node that dies
+        or stops answering is marked crashed (the others go on, as on the pod)."""
+        from hal.remote import serve_request
+
+        try:
+            n.conn.send(msg)
+            while True:
+                if not n.conn.poll(self.reply_timeout_s):
+                    n.crashed = f"no answer within {self.reply_timeout_s:.0f} s"
+                    return None
+                req = n.conn.recv()
+                if req[0] != "io":
+                    if req[0] == "failed":
+                        n.crashed = req[1]
+                    return req
+                n.io_calls += 1
+                n.conn.send(serve_request(host.handles, req))
+        except (EOFError, BrokenPipeError, ConnectionResetError, OSError):
+            n.crashed = f"process exited (code {n.proc.exitcode})"
+            log.warning("node %s: %s", n.name, n.crashed)
+            return None
+
+    def _finish(self, host: Any, n: NodeProcess) -> dict[str, Any]:
+        reply = self._exchange(host, n, ("finish",)) if n.crashed is None else None
+        if reply is not None and reply[0] == "report":
+            return reply[1]
+        return {"name": n.name, "timing": {"ticks": 0, "overruns": 0, "tick_cost_us_p50": 0.0,
+                                           "tick_cost_us_p99": 0.0},
+                "sensors": {}, "rx_dropped": {}, "tx_errors": 0,
+                "crashed": n.crashed or "no report", "detail": {}, "fault_events": []}
+
+
+class _HostView:
+    """The slice of an assembly the fault injector uses: the sim pod and the nodes."""
+
+    def __init__(self, host: Any, nodes: list[NodeHandle]) -> None:
+        self.sim = host.pod
+        self.nodes = nodes
+
+
+class PoseTelemetry:
+    """Truth against the nav node's estimates every 10 ms (the hybrid run's telemetry: the
+    estimates arrive with the nav node's tick answers)."""
+
+    FIELDS = ("t_s", "x_true_m", "v_true_mps", "a_true_mps2", "x_est_m", "v_est_mps",
+              "a_est_mps2", "x_paper_m", "v_paper_mps", "a_paper_mps2", "state")
+
+    def __init__(self, pod: Any) -> None:
+        self.pod = pod
+        self.rows: list[tuple[float, ...]] = []
+        nan = float("nan")
+        self._pose: tuple[float, ...] = (nan,) * 6
+        self._state = -1
+        self._next = 0
+
+    def note(self, node: str, value: Any) -> None:
+        if node == "nav" and isinstance(value, tuple):
+            self._pose = value
+        elif node == "vehicle" and isinstance(value, int):
+            self._state = value
+
+    def sample(self, t_ns: int) -> None:
+        if t_ns < self._next:
+            return
+        self._next = t_ns + 10_000_000
+        p = self.pod.world.pod
+        self.rows.append((t_ns * 1e-9, p.position_m, p.velocity_mps, p.accel_mps2,
+                          *self._pose, self._state))
+
+    def estimation(self) -> dict[str, Any]:
+        from firmware.cli.summary import estimation_errors
+
+        return estimation_errors(self.rows)
+
+    def soc(self) -> dict[str, float]:
+        return {}  # the SOC filter's cells stay in the power node's process
