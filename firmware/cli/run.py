@@ -13,8 +13,14 @@ import can
 
 from boards.loader import build_sim
 from boards.schema import BoardFileError
+from firmware.cli.progress import ProgressBar
 from firmware.cli.rundir import write_run_dir
-from firmware.cli.summary import build_summary, check_expectations, print_summary
+from firmware.cli.summary import (
+    build_summary,
+    check_expectations,
+    node_report,
+    print_summary,
+)
 from firmware.cli.telemetry import Telemetry
 from firmware.runtime.scheduler import Scheduler
 from firmware.scenario import Scenario, ScenarioError, builtin_names, load_scenario
@@ -31,6 +37,9 @@ def run_from_args(args: argparse.Namespace) -> int:
             print(f"{n:28s} {sc.description.strip().splitlines()[0] if sc.description else ''}")
         return 0
     if args.backend == "linux":
+        if getattr(args, "can", None):
+            raise InputError("--can is the sim backend's hybrid mode; a board's CAN port is "
+                             "in its board file")
         if not args.board:
             raise InputError("--backend linux needs --board FILE")
         from firmware.cli.linux import run_linux
@@ -56,8 +65,17 @@ def run_from_args(args: argparse.Namespace) -> int:
         raise InputError(f"--out {out}: exists and is not a directory")
     if out.exists() and any(out.iterdir()):
         raise InputError(f"--out {out}: directory exists and is not empty")
+    can_spec = getattr(args, "can", None)
+    if can_spec and args.realtime:
+        raise InputError("--realtime is for the all-in-one sim run, not with --can")
     try:
-        result = SimRun(scenario, realtime=args.realtime).run()
+        if can_spec:
+            from firmware.cli.hybrid import HybridRun
+
+            plan = SimRun(scenario)
+            result = HybridRun(scenario, can_spec, plan.node_params(), plan.world_config()).run()
+        else:
+            result = SimRun(scenario, realtime=args.realtime).run()
     except BoardFileError as exc:
         raise InputError(str(exc)) from None
     write_run_dir(out, result)
@@ -71,11 +89,14 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 class RunResult:
     def __init__(self, summary: dict[str, Any], can_log: list[can.Message],
-                 failed: list[str], telemetry: Telemetry | None = None) -> None:
+                 failed: list[str], telemetry: Telemetry | None = None,
+                 expect: dict[str, Any] | None = None) -> None:
         self.summary = summary
         self.can_log = can_log
         self.failed_expectations = failed
         self.telemetry = telemetry
+        #: the scenario's expectations that were checked (for the report)
+        self.expect = expect or {}
 
 
 class SimRun:
@@ -130,17 +151,24 @@ class SimRun:
         injector.schedule_all()
         self.telemetry = Telemetry(asm)
         sched.on_tick.append(self.telemetry.sample)
+        progress = ProgressBar(sc.duration_s)  # stderr, only in a terminal and on long runs
+        if progress.enabled:
+            sched.on_tick.append(progress.update)
         t_end = int(round(sc.duration_s * 1e9))
         wall0 = time.perf_counter()
         sched.run_until(t_end)
         asm.clock.sleep_until(t_end)
         wall = time.perf_counter() - wall0
-        summary = build_summary(sc, asm, wall, injector, self.telemetry)
-        failed = check_expectations(sc, summary, asm)
+        progress.close(t_end)
+        summary = build_summary(sc, [node_report(n) for n in asm.nodes], asm.sim, wall,
+                                injector.records, self.telemetry)
+        failed = check_expectations(sc, summary, {m.arbitration_id for m in asm.sim.can.log},
+                                    asm.nodes[0].dict)
         for node in asm.nodes:
             if node.bus is not None:
                 node.bus.shutdown()
-        return RunResult(summary, list(asm.sim.can.log), failed, self.telemetry)
+        return RunResult(summary, list(asm.sim.can.log), failed, self.telemetry,
+                         expect=sc.expect.model_dump(exclude_none=True))
 
 
 class FaultInjector:

@@ -9,25 +9,77 @@ from typing import TYPE_CHECKING, Any
 from firmware.scenario import Scenario
 
 if TYPE_CHECKING:
-    from firmware.cli.run import FaultInjector
     from firmware.cli.telemetry import Telemetry
 
 
-def _percentile_fields(node: Any) -> dict[str, Any]:
+def estimation_errors(rows: list[tuple[float, ...]]) -> dict[str, Any]:
+    """Errors of our estimator (columns 4-6) and the paper's (7-9) against truth (1-3) in
+    telemetry rows ``(t_s, x, v, a, x_est, v_est, a_est, x_paper, v_paper, a_paper, ...)``."""
+    import numpy as np
+
+    if not rows:
+        return {}
+    a = np.asarray([r[:10] for r in rows], dtype=float)
+    ok = ~np.isnan(a[:, 4])
+    if not ok.any():
+        return {}
+    dx, dv, da = (a[ok, 4] - a[ok, 1]), (a[ok, 5] - a[ok, 2]), (a[ok, 6] - a[ok, 3])
+
+    def rms(x: Any) -> float:
+        return round(float(np.sqrt(np.mean(x * x))), 4)
+
+    out: dict[str, Any] = {"position_rmse_m": rms(dx), "velocity_rmse_mps": rms(dv),
+                           "acceleration_rmse_mps2": rms(da),
+                           "max_position_error_m": round(float(np.max(np.abs(dx))), 4)}
+    pok = ~np.isnan(a[:, 7])
+    if pok.any():
+        out["paper_method"] = {
+            "position_rmse_m": rms(a[pok, 7] - a[pok, 1]),
+            "velocity_rmse_mps": rms(a[pok, 8] - a[pok, 2]),
+            "acceleration_rmse_mps2": rms(a[pok, 9] - a[pok, 3])}
+    return out
+
+
+def node_report(node: Any) -> dict[str, Any]:
+    """Everything the summary needs from one node, as plain data. In-process runs call it on
+    each node; the hybrid mode calls it in each node's own process and sends it back."""
     st = node.stats
-    return {"ticks": st.ticks, "overruns": st.overruns,
-            "tick_cost_us_p50": round(st.percentile_us(50), 2),
-            "tick_cost_us_p99": round(st.percentile_us(99), 2)}
+    rep: dict[str, Any] = {
+        "name": node.name,
+        "timing": {"ticks": st.ticks, "overruns": st.overruns,
+                   "tick_cost_us_p50": round(st.percentile_us(50), 2),
+                   "tick_cost_us_p99": round(st.percentile_us(99), 2)},
+        "sensors": node.sensor_health(),
+        "rx_dropped": dict(node.rx.dropped),
+        "tx_errors": node.tx_errors,
+        "crashed": node.crashed,
+        "detail": node.summary(),
+        "fault_events": [(int(t), str(r), int(d)) for t, r, d in node.fault_events],
+    }
+    if hasattr(node, "sm"):
+        r = node.ebp.record
+        rep["vehicle"] = {
+            "final_state": node.sm.name,
+            "emergency": None if r is None else {
+                "reason": r.reason, "t_trigger_ns": r.t_trigger_ns, "sender": r.sender,
+                "t_brake_cmd_ns": r.t_brake_cmd_ns}}
+    est = getattr(node, "estimate", None)
+    if est is not None:
+        rep["nav"] = {"strips_seen": est.strips_seen, "strips_missed": est.strips_missed}
+    if hasattr(node, "soc_filter"):
+        rep["bms"] = {k: v for k, v in rep["detail"].items()
+                      if k in ("balancing_cells_max", "min_cell_v", "max_cell_v", "max_temp_c")}
+    return rep
 
 
-def build_summary(sc: Scenario, asm: Any, wall_s: float, injector: FaultInjector,
+def build_summary(sc: Scenario, reports: list[dict[str, Any]], sim: Any, wall_s: float,
+                  fault_records: list[dict[str, Any]],
                   telemetry: Telemetry | None = None) -> dict[str, Any]:
-    net = asm.sim.can
-    nodes = {n.name: _percentile_fields(n) for n in asm.nodes}
+    """``reports`` from ``node_report``; ``sim`` the simulated pod (CAN statistics, truth)."""
+    net = sim.can
     sensors: dict[str, Any] = {}
-    for n in asm.nodes:
-        sensors.update(n.sensor_health())
-    rx_drops = {n.name: dict(n.rx.dropped) for n in asm.nodes if n.rx.dropped}
+    for r in reports:
+        sensors.update(r["sensors"])
     summary: dict[str, Any] = {
         "scenario": sc.name,
         "seed": sc.seed,
@@ -37,63 +89,59 @@ def build_summary(sc: Scenario, asm: Any, wall_s: float, injector: FaultInjector
         "can": {
             "frames": net.stats.frames,
             "bus_load_pct_max": round(net.stats.load_pct_max(), 3),
-            "errors": net.stats.errors + net.stats.dropped + sum(n.tx_errors for n in asm.nodes),
+            "errors": net.stats.errors + net.stats.dropped + sum(r["tx_errors"] for r in reports),
             "bitrate": net.bitrate,
-            "rx_dropped": rx_drops,
+            "rx_dropped": {r["name"]: r["rx_dropped"] for r in reports if r["rx_dropped"]},
         },
-        "nodes": nodes,
+        "nodes": {r["name"]: r["timing"] for r in reports},
         "sensors": dict(sorted(sensors.items())),
-        "faults": injector.records,
-        "crashed": {n.name: n.crashed for n in asm.nodes if n.crashed},
+        "faults": fault_records,
+        "crashed": {r["name"]: r["crashed"] for r in reports if r["crashed"]},
     }
-    for n in asm.nodes:
-        extra = n.summary()
-        if extra:
-            summary.setdefault("node_detail", {})[n.name] = extra
-    nodes_by_name = {n.name: n for n in asm.nodes}
-    veh = nodes_by_name.get("vehicle")
-    if veh is not None and hasattr(veh, "sm"):
-        summary["final_state"] = veh.sm.name
-        r = veh.ebp.record
+    for r in reports:
+        if r["detail"]:
+            summary.setdefault("node_detail", {})[r["name"]] = r["detail"]
+    by_name = {r["name"]: r for r in reports}
+    veh = by_name.get("vehicle", {}).get("vehicle")
+    if veh is not None:
+        summary["final_state"] = veh["final_state"]
+        e = veh["emergency"]
         summary["emergency"] = {
-            "triggered": r is not None, "reason": r.reason if r else None,
-            "t_s": round(r.t_trigger_ns * 1e-9, 6) if r else None,
-            "sender": r.sender if r else None}
-    world = asm.sim.world
+            "triggered": e is not None, "reason": e["reason"] if e else None,
+            "t_s": round(e["t_trigger_ns"] * 1e-9, 6) if e else None,
+            "sender": e["sender"] if e else None}
+    world = sim.world
     summary["stop_position_m"] = round(world.pod.position_m, 3)
     summary["track_end_margin_m"] = round(world.track.length_m - world.pod.position_m, 3)
     summary["hv_contactor_closed"] = bool(world.elec.hv_contactor_closed)
     summary["max_speed_mps"] = round(max((r[2] for r in telemetry.rows), default=0.0), 3) \
         if telemetry is not None else None
-    _fill_fault_latencies(summary["faults"], asm)
+    _fill_fault_latencies(summary["faults"], reports)
     if telemetry is not None:
         est = telemetry.estimation()
-        nav = nodes_by_name.get("nav")
-        if est and nav is not None and getattr(nav, "estimate", None) is not None:
-            est["strips_seen"] = nav.estimate.strips_seen
-            est["strips_missed"] = nav.estimate.strips_missed
+        nav = by_name.get("nav", {}).get("nav")
+        if est and nav is not None:
+            est.update(nav)
         if est:
             summary["estimation"] = est
-    if telemetry is not None and telemetry.soc():
-        summary["soc"] = telemetry.soc()
-    power = nodes_by_name.get("power")
-    if power is not None and hasattr(power, "soc_filter"):
-        summary["bms"] = {k: v for k, v in power.summary().items()
-                          if k in ("faults", "balancing_cells_max", "min_cell_v", "max_cell_v",
-                                   "max_temp_c")}
+        if telemetry.soc():
+            summary["soc"] = telemetry.soc()
+    power = by_name.get("power")
+    if power is not None and "bms" in power:
+        summary["bms"] = dict(power["bms"])
         summary["bms"]["faults"] = [
             {"t_s": round(t * 1e-9, 4), "reason": r, "detail": d}
-            for t, r, d in power.fault_events]
+            for t, r, d in power["fault_events"]]
     return summary
 
 
-def _fill_fault_latencies(records: list[dict[str, Any]], asm: Any) -> None:
+def _fill_fault_latencies(records: list[dict[str, Any]], reports: list[dict[str, Any]]) -> None:
     """Detection: the first fault any node declared at or after the injection. Brake
     command: the vehicle's emergency brake command at or after the detection. Both are
     simulated-clock times, CAN arbitration and frame time included."""
-    events = sorted((t, n.name, r) for n in asm.nodes for (t, r, _d) in n.fault_events)
-    veh = next((n for n in asm.nodes if n.name == "vehicle"), None)
-    rec = veh.ebp.record if veh is not None and hasattr(veh, "ebp") else None
+    events = sorted((t, r["name"], why) for r in reports for (t, why, _d) in r["fault_events"])
+    veh = next((r.get("vehicle") for r in reports if r["name"] == "vehicle"), None)
+    rec = veh["emergency"] if veh is not None else None
     for f in records:
         t_inj = int(round(f["injected_t_s"] * 1e9))
         hit = next(((t, who, r) for t, who, r in events if t >= t_inj), None)
@@ -101,11 +149,14 @@ def _fill_fault_latencies(records: list[dict[str, Any]], asm: Any) -> None:
             f["detected_t_s"] = round(hit[0] * 1e-9, 6)
             f["detected_by"] = hit[1]
             f["detected_reason"] = hit[2]
-        if rec is not None and rec.t_brake_cmd_ns is not None and rec.t_brake_cmd_ns >= t_inj:
-            f["brake_cmd_t_s"] = round(rec.t_brake_cmd_ns * 1e-9, 6)
+        t_brake = rec["t_brake_cmd_ns"] if rec is not None else None
+        if t_brake is not None and t_brake >= t_inj:
+            f["brake_cmd_t_s"] = round(t_brake * 1e-9, 6)
 
 
-def check_expectations(sc: Scenario, summary: dict[str, Any], asm: Any) -> list[str]:
+def check_expectations(sc: Scenario, summary: dict[str, Any], frame_ids: set[int],
+                       dictionary: Any) -> list[str]:
+    """Each failed expectation as one line; ``frame_ids`` are the IDs seen on the bus."""
     e = sc.expect
     failed = []
     if e.no_node_crash and summary["crashed"]:
@@ -117,9 +168,8 @@ def check_expectations(sc: Scenario, summary: dict[str, Any], asm: Any) -> list[
     if e.min_can_frames is not None and summary["can"]["frames"] < e.min_can_frames:
         failed.append(f"min_can_frames: {summary['can']['frames']} < {e.min_can_frames}")
     if e.frames_seen:
-        ids = {m.arbitration_id for m in asm.sim.can.log}
-        d = asm.nodes[0].dict
-        missing = [name for name in e.frames_seen if d.message(name).frame_id not in ids]
+        missing = [name for name in e.frames_seen
+                   if dictionary.message(name).frame_id not in frame_ids]
         if missing:
             failed.append(f"frames_seen: never on the bus: {missing}")
     if e.max_bus_load_pct is not None and summary["can"]["bus_load_pct_max"] > e.max_bus_load_pct:
