@@ -1,5 +1,8 @@
 """``hil-run``: run the pod on the simulated backend, or one board on Linux.
 
+``hil-run sweep ...`` runs one scenario over many seeds in parallel processes
+(``firmware.cli.sweep``); every other command line is the single run, as before.
+
 The only firmware module that may reach a backend, and only through the board loader.
 Bad input (a flag, a scenario or board file) gets one clear line and exit status 2, and
 no run directory is left behind.
@@ -18,7 +21,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="hil-run", description="Run the hyperloop pod runtime.")
+    p = _Parser(prog="hil-run", description="Run the hyperloop pod runtime.",
+                epilog="Monte Carlo over seeds: hil-run sweep --help")
     p.add_argument("--backend", choices=("sim", "linux"), default="sim")
     p.add_argument("--scenario", default="nominal", help="built-in name or YAML file")
     p.add_argument("--seed", type=int, help="overrides the scenario's seed")
@@ -35,13 +39,40 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def build_sweep_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="hil-run sweep",
+                description="Run one scenario over N seeds in parallel worker processes and "
+                            "write aggregate figures (sweep.json) and a table.")
+    p.add_argument("--scenario", default="nominal", help="built-in name or YAML file")
+    p.add_argument("--seeds", type=int, default=10, metavar="N",
+                   help="number of seeds (default 10)")
+    p.add_argument("--seed-start", type=int, metavar="SEED",
+                   help="first seed (default the scenario's seed); seeds are consecutive")
+    p.add_argument("--workers", type=int, default=1, metavar="K",
+                   help="worker processes (default 1, capped at the CPU count)")
+    p.add_argument("--duration", type=float, help="seconds of simulated time (overrides)")
+    p.add_argument("--out", help="sweep directory (default runs/<UTC time>-sweep-<scenario>)")
+    p.add_argument("--quiet", action="store_true", help="no table")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="also show the runs' log lines (emergencies etc.)")
+    return p
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+    argv = sys.argv[1:] if argv is None else list(argv)
+    sweep = bool(argv) and argv[0] == "sweep"
+    args = build_sweep_parser().parse_args(argv[1:]) if sweep else build_parser().parse_args(argv)
+    # a sweep's runs are many: their warnings (each emergency) only with -v
+    quiet_level = logging.ERROR if sweep else logging.WARNING
+    logging.basicConfig(level=logging.DEBUG if args.verbose else quiet_level,
                         format="%(levelname)s %(name)s: %(message)s")
     from firmware.cli.run import InputError, run_from_args
 
     try:
+        if sweep:
+            from firmware.cli.sweep import sweep_from_args
+
+            return sweep_from_args(args)
         return run_from_args(args)
     except InputError as exc:
         print(f"hil-run: error: {exc}", file=sys.stderr)
