@@ -77,6 +77,8 @@ class ExpectCfg(Strict):
     min_track_end_margin_m: float | None = None
     #: the HV contactors must be open (True) or closed (False) at the end
     contactors_open: bool | None = None
+    #: the pod (truth, not the firmware's belief) must stand still at the end (True)
+    standstill: bool | None = None
 
 
 class Scenario(Strict):

@@ -8,6 +8,9 @@ from typing import TYPE_CHECKING, Any
 
 from firmware.scenario import Scenario
 
+#: the pod counts as standing still at or below this speed (truth, m/s)
+STANDSTILL_MPS = 0.05
+
 if TYPE_CHECKING:
     from firmware.cli.telemetry import Telemetry
 
@@ -114,6 +117,7 @@ def build_summary(sc: Scenario, reports: list[dict[str, Any]], sim: Any, wall_s:
     summary["stop_position_m"] = round(world.pod.position_m, 3)
     summary["track_end_margin_m"] = round(world.track.length_m - world.pod.position_m, 3)
     summary["hv_contactor_closed"] = bool(world.elec.hv_contactor_closed)
+    summary["final_speed_mps"] = round(world.pod.velocity_mps, 4)
     summary["max_speed_mps"] = round(max((r[2] for r in telemetry.rows), default=0.0), 3) \
         if telemetry is not None else None
     _fill_fault_latencies(summary["faults"], reports)
@@ -135,20 +139,58 @@ def build_summary(sc: Scenario, reports: list[dict[str, Any]], sim: Any, wall_s:
     return summary
 
 
+#: health codes of ``drivers.base.Health.code`` as words for the fault record
+HEALTH_WORDS = {1: "stale", 2: "suspect", 3: "missing"}
+#: fault kinds whose target is a device (``<node>.<device>``): the node's health watch saw it
+DEVICE_FAULTS = ("sensor_nack", "sensor_stuck", "sensor_dead", "bq_crc_storm",
+                 "encoder_frame_errors")
+
+
+def _evidence(kind: str, target: str, by_name: dict[str, dict[str, Any]]
+              ) -> list[tuple[float, str, str]]:
+    """(t_s, node, what) of what the firmware noticed of a fault that needs no emergency:
+    the target device's health-code changes, the estimator's missed strips, the frames the
+    receivers found missing from the rolling counters."""
+    out: list[tuple[float, str, str]] = []
+    if kind in DEVICE_FAULTS and "." in target:
+        node, dev = target.split(".", 1)
+        for t_s, name, code in by_name.get(node, {}).get("detail", {}).get("health_events", []):
+            if name == dev and code:
+                out.append((t_s, node, f"{dev} {HEALTH_WORDS.get(code, code)}"))
+    elif kind == "strip_missed":
+        for t_s, _n in by_name.get("nav", {}).get("detail", {}).get("strip_miss_events", []):
+            out.append((t_s, "nav", "strip_missed"))
+    elif kind == "can_frame_loss":
+        for name, r in by_name.items():
+            for t_s, stream, _n in r.get("detail", {}).get("counter_gaps", []):
+                out.append((t_s, name, f"{stream} frames missed"))
+    return sorted(out)
+
+
 def _fill_fault_latencies(records: list[dict[str, Any]], reports: list[dict[str, Any]]) -> None:
-    """Detection: the first fault any node declared at or after the injection. Brake
-    command: the vehicle's emergency brake command at or after the detection. Both are
+    """Detection: the first sign of the fault at or after its injection: a fault any node
+    declared (``emergency_t_s``), or the evidence of a fault ridden through (the target
+    device's health, missed strips, missed frames: ``evidence_t_s``), whichever came first.
+    Brake command: the vehicle's emergency brake command at or after the injection. All
     simulated-clock times, CAN arbitration and frame time included."""
     events = sorted((t, r["name"], why) for r in reports for (t, why, _d) in r["fault_events"])
-    veh = next((r.get("vehicle") for r in reports if r["name"] == "vehicle"), None)
+    by_name = {r["name"]: r for r in reports}
+    veh = by_name.get("vehicle", {}).get("vehicle")
     rec = veh["emergency"] if veh is not None else None
     for f in records:
         t_inj = int(round(f["injected_t_s"] * 1e9))
         hit = next(((t, who, r) for t, who, r in events if t >= t_inj), None)
+        seen = next((e for e in _evidence(f["kind"], f["target"], by_name)
+                     if e[0] >= f["injected_t_s"] - 1e-9), None)
+        f["emergency_t_s"] = round(hit[0] * 1e-9, 6) if hit is not None else None
+        f["evidence_t_s"] = seen[0] if seen is not None else None
+        first = None
         if hit is not None:
-            f["detected_t_s"] = round(hit[0] * 1e-9, 6)
-            f["detected_by"] = hit[1]
-            f["detected_reason"] = hit[2]
+            first = (round(hit[0] * 1e-9, 6), hit[1], hit[2])
+        if seen is not None and (first is None or seen[0] < first[0]):
+            first = seen
+        if first is not None:
+            f["detected_t_s"], f["detected_by"], f["detected_reason"] = first
         t_brake = rec["t_brake_cmd_ns"] if rec is not None else None
         if t_brake is not None and t_brake >= t_inj:
             f["brake_cmd_t_s"] = round(t_brake * 1e-9, 6)
@@ -191,6 +233,11 @@ def check_expectations(sc: Scenario, summary: dict[str, Any], frame_ids: set[int
         is_open = not summary.get("hv_contactor_closed", True)
         if is_open != e.contactors_open:
             failed.append(f"contactors_open: expected {e.contactors_open}, got {is_open}")
+    if e.standstill is not None:
+        still = abs(summary.get("final_speed_mps", 0.0)) <= STANDSTILL_MPS
+        if still != e.standstill:
+            failed.append(f"standstill: expected {e.standstill}, pod at "
+                          f"{summary.get('final_speed_mps')} m/s at the end")
     for key, limit, field in (("max_detection_latency_s", e.max_detection_latency_s,
                                "detected_t_s"),
                               ("max_brake_latency_s", e.max_brake_latency_s, "brake_cmd_t_s")):

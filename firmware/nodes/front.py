@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from firmware.nodes.health_watch import HealthWatch, watch_task
 from firmware.runtime.node import Node, Task
 
 GAP_DEVICES = ("ild1", "ild2", "ild3", "ild4")
@@ -27,6 +28,7 @@ class FrontModule(Node):
         self._hot = 0
         self._low = 0
         self.probe_devices()
+        self.health_watch = HealthWatch(self.devices)
         super().setup()
 
     def rate_table(self) -> list[Task]:
@@ -44,6 +46,7 @@ class FrontModule(Node):
             Task("send_gaps", 100, 200, self._send_gaps, "tx"),
             Task("send_env", 10, 200, self._send_env, "tx"),
         ]
+        tasks.append(watch_task(self.health_watch))
         return tasks
 
     def _alarms(self, t_ns: int) -> None:
@@ -91,6 +94,9 @@ class FrontModule(Node):
             "tmp_health": self.device_health("tmp007") if tmp else 3,
             "counter": self._count("env"),
         })
+
+    def summary(self) -> dict[str, Any]:
+        return {"health_events": self.health_watch.summary()}
 
     def health_bits(self) -> int:
         bits = 0

@@ -17,6 +17,7 @@ from firmware.nav.attitude import AttitudeAverager
 from firmware.nav.paper_kf import PaperHierarchicalKF
 from firmware.nav.pose_ekf import PoseEstimator
 from firmware.nav.types import NavInputs, PaperKFConfig, PoseEstimate, PoseEstimatorConfig
+from firmware.nodes.health_watch import HealthWatch, watch_task
 from firmware.runtime.node import Node, Task
 from firmware.vehicle.profile import RunPlan
 from firmware.vehicle.state_machine import PodState
@@ -56,11 +57,15 @@ class NavigationController(Node):
         self.launch_t: int | None = None
         self.rear_imu: tuple[int, float] | None = None
         self.rear_quat: tuple[int, tuple[float, float, float, float]] | None = None
+        #: health field of the last REAR_IMU: its quaternion frame carries none of its own
+        self.rear_imu_health = 3
         self.odometry: tuple[int, dict[str, Any]] | None = None
         self.strip_times: list[int] = []
         self.estimate: PoseEstimate | None = None
         self.paper_estimate: PoseEstimate | None = None
         self.estimates: list[tuple[int, float, float, float, float, float, float]] = []
+        #: (t_ns, strips missed so far) each time the estimator declared a strip missed
+        self.strip_miss_events: list[tuple[int, int]] = []
         self.subscribe("REAR_IMU", self._on_rear_imu)
         self.subscribe("REAR_IMU_QUAT", self._on_rear_quat)
         self.subscribe("REAR_ODOMETRY", self._on_odometry)
@@ -73,6 +78,7 @@ class NavigationController(Node):
         self.motor_on = False
         self.brake_level = 0
         self.probe_devices()
+        self.health_watch = HealthWatch(self.devices)
         super().setup()
 
     def rate_table(self) -> list[Task]:
@@ -84,14 +90,18 @@ class NavigationController(Node):
             Task("send_pose", 100, 200, self._send_pose, "tx"),
             Task("send_status", 10, 200, self._send_status, "tx"),
         ]
+        tasks.append(watch_task(self.health_watch))
         return tasks
 
     # receive ------------------------------------------------------------------------------
     def _on_rear_imu(self, sig: dict[str, Any], t_ns: int) -> None:
-        if int(sig["health"]) == 0:
+        self.rear_imu_health = int(sig["health"])
+        if self.rear_imu_health == 0:
             self.rear_imu = (t_ns, float(sig["lin_accel_x_mps2"]))
 
     def _on_rear_quat(self, sig: dict[str, Any], t_ns: int) -> None:
+        if self.rear_imu_health != 0:
+            return  # a stuck or stale IMU's orientation is set aside with its acceleration
         q = (float(sig["qw"]), float(sig["qx"]), float(sig["qy"]), float(sig["qz"]))
         if abs(sum(v * v for v in q) - 1.0) < 0.05:
             self.rear_quat = (t_ns, q)
@@ -162,7 +172,10 @@ class NavigationController(Node):
 
     def _estimate(self, t_ns: int) -> None:
         inputs = self._inputs(t_ns)
+        missed_before = self.estimate.strips_missed if self.estimate is not None else 0
         self.estimate = est = self.ours.step(inputs)
+        if est.strips_missed > missed_before and len(self.strip_miss_events) < 200:
+            self.strip_miss_events.append((t_ns, est.strips_missed))
         self.paper_estimate = pe = self.paper.step(inputs)
         self.attitude_estimate = self.attitude.step(t_ns, inputs.imu_quat)
         self.estimates.append((t_ns, est.position_m, est.velocity_mps, est.accel_mps2,
@@ -222,6 +235,10 @@ class NavigationController(Node):
 
     def summary(self) -> dict[str, Any]:
         e = self.estimate
-        return {} if e is None else {"strips_seen": e.strips_seen,
-                                     "strips_missed": e.strips_missed,
-                                     "active_sources": sorted(e.active_sources)}
+        out: dict[str, Any] = {
+            "health_events": self.health_watch.summary(),
+            "strip_miss_events": [[round(t * 1e-9, 4), n] for t, n in self.strip_miss_events]}
+        if e is not None:
+            out.update(strips_seen=e.strips_seen, strips_missed=e.strips_missed,
+                       active_sources=sorted(e.active_sources))
+        return out

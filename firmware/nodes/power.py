@@ -17,6 +17,7 @@ import numpy as np
 from firmware.bms.balancing import BalancingPolicy, make_groups
 from firmware.bms.icc import IccDetector
 from firmware.bms.soc_dekf import DekfConfig, SocDekf
+from firmware.nodes.health_watch import HealthWatch, watch_task
 from firmware.runtime.node import Node, Task
 
 FAULT_BIT = {"OV": 0, "UV": 1, "OCD": 2, "SCD": 3, "OT": 4, "ICC": 5, "CRC": 6, "LOST": 7,
@@ -36,6 +37,10 @@ class PowerNode(Node):
         self.cell_uv_v = float(c.get("cell_uv_v", 2.60))
         self.cell_ot_c = float(c.get("cell_over_temp_c", 60.0))
         self.monitor_lost_s = float(c.get("monitor_lost_s", 1.5))
+        #: a monitor whose last reading is older than this (one and a half ADC cycles) holds
+        #: back the cell algorithms: ICC, balancing and SOC need one coherent set of cells
+        self.cell_fresh_ns = int(float(c.get("cell_fresh_s", 0.375)) * 1e9)
+        self.incoherent_cycles = 0
         self.cell_v = np.full(self.hv_cells, np.nan)
         self.cell_t_ns = np.zeros(len(self.monitors), dtype=np.int64)
         self.cell_temps = np.full(len(self.monitors) * 3, np.nan)
@@ -59,6 +64,11 @@ class PowerNode(Node):
         self.balancing = np.zeros(self.hv_cells, dtype=bool)
         self.balancing_max = 0
         self.contactor_cmd = True
+        #: the vehicle repeats VC_CONTACTOR_CMD at 10 Hz; this long without one (after the
+        #: first) means the supervisor is gone or the bus is jammed: the HV side fails safe
+        self.contactor_cmd_timeout_ns = int(float(c.get("contactor_cmd_timeout_s", 1.0)) * 1e9)
+        self.contactor_cmd_t_ns: int | None = None
+        self.contactor_cmd_lost = False
         self.last_soc_t: int | None = None
         self.current_a = 0.0
         self._cell_block = 0
@@ -70,6 +80,7 @@ class PowerNode(Node):
         self.subscribe("MC_STATUS", self._on_mc)
         self.context = {"rpm": 0.0, "velocity_mps": 0.0, "accel_mps2": 0.0}
         self.probe_devices()
+        self.health_watch = HealthWatch(self.devices)
         super().setup()
 
     def rate_table(self) -> list[Task]:
@@ -85,11 +96,20 @@ class PowerNode(Node):
             Task("send_cells", 50, 200, self._send_cell_block, "tx"),
             Task("send_lv", 1, 200, self._send_lv, "tx"),
         ]
+        tasks.append(watch_task(self.health_watch))
         return tasks
 
     # receive ------------------------------------------------------------------------------
     def _on_contactor_cmd(self, sig: dict[str, Any], t_ns: int) -> None:
-        self.contactor_cmd = bool(sig["hv_close"])
+        self.contactor_cmd_t_ns = t_ns
+        close = bool(sig["hv_close"])
+        self.clear_emergency("can_bus_fault")  # the supervisor is heard again
+        if self.contactor_cmd_lost and close:
+            # opened on a lost supervisor: a stale "close" must not re-close it; the vehicle
+            # has to command open first (its protocol does at standstill)
+            return
+        self.contactor_cmd_lost = False
+        self.contactor_cmd = close
 
     def _on_pose(self, sig: dict[str, Any], t_ns: int) -> None:
         self.context["velocity_mps"] = float(sig["velocity_mps"])
@@ -136,6 +156,12 @@ class PowerNode(Node):
         v = self.cell_v
         if np.isnan(v).any():
             return
+        # a stale monitor's cells hold an old voltage: compared with fresh neighbours under a
+        # changed load they would look like a cell fault (false ICC flags), so they feed the
+        # limit checks only until the monitor reports again
+        coherent = bool((t_ns - self.cell_t_ns <= self.cell_fresh_ns).all())
+        if not coherent:
+            self.incoherent_cycles += 1
         vmin, vmax = float(v.min()), float(v.max())
         self.min_cell_seen = min(self.min_cell_seen, vmin)
         self.max_cell_seen = max(self.max_cell_seen, vmax)
@@ -149,17 +175,10 @@ class PowerNode(Node):
         if vmax > self.cell_ov_v or vmin < self.cell_uv_v:
             idx = int(np.argmax(v)) if vmax > self.cell_ov_v else int(np.argmin(v))
             self._fault("LIMIT", idx, t_ns, "cell_voltage_limit")
-        self._run_icc(v, t_ns)
-        self._balance(v, t_ns)
-        # SOC: start from the rest voltages, then the dual EKF every cycle
-        if not self.soc_initialised:
-            self.soc_filter.init_from_rest_voltages(v)
-            self.soc_initialised = True
-        else:
-            dt = (t_ns - (self.last_soc_t or t_ns)) * 1e-9
-            if dt > 0:
-                self.soc_filter.step(v, self.current_a, dt)
-        self.last_soc_t = t_ns
+        if coherent:
+            self._run_icc(v, t_ns)
+            self._balance(v, t_ns)
+            self._step_soc(v, t_ns)
         lv = self.topics.get("bq_lv")
         if lv is not None:
             lvv = np.asarray(lv.cell_v)
@@ -168,6 +187,18 @@ class PowerNode(Node):
                 self.lv_initialised = True
             else:
                 self.lv_soc_filter.step(lvv, float(lv.current_a or 0.0), 0.25)
+
+    def _step_soc(self, v: np.ndarray, t_ns: int) -> None:
+        """SOC: start from the rest voltages, then the dual EKF every cycle (a skipped cycle
+        only makes the next step longer)."""
+        if not self.soc_initialised:
+            self.soc_filter.init_from_rest_voltages(v)
+            self.soc_initialised = True
+        else:
+            dt = (t_ns - (self.last_soc_t or t_ns)) * 1e-9
+            if dt > 0:
+                self.soc_filter.step(v, self.current_a, dt)
+        self.last_soc_t = t_ns
 
     def _group_starts(self) -> list[int]:
         """First pack cell of every BQ76940 balancing group (5 inputs per group; the cells a
@@ -235,6 +266,14 @@ class PowerNode(Node):
             self._fault(bit, f.cell, t_ns, reason)
 
     def _drive_contactor(self, t_ns: int) -> None:
+        last = self.contactor_cmd_t_ns
+        if last is not None and not self.contactor_cmd_lost and \
+                t_ns - last > self.contactor_cmd_timeout_ns:
+            # no word from the vehicle controller: open rather than leave the pack live on
+            # a pod nobody supervises (the vehicle brakes on its own on a lost bus)
+            self.contactor_cmd_lost = True
+            self.contactor_cmd = False
+            self.raise_emergency("can_bus_fault", 0, t_ns)
         k = self.devices.get("hv_contactor")
         if k is not None and k.health.present:
             k.command(self.contactor_cmd, t_ns)
@@ -312,6 +351,12 @@ class PowerNode(Node):
 
     def summary(self) -> dict[str, Any]:
         return {"fault_bits": self.fault_bits, "flagged_cell": self.flagged_cell,
+                "health_events": self.health_watch.summary(),
+                # CRC-failed reads per monitor (each retried up to crc_retries times)
+                "crc_errors": {m: int(getattr(self.devices[m], "crc_errors", 0))
+                               for m in [*self.monitors, "bq_lv"] if m in self.devices
+                               and getattr(self.devices[m], "crc_errors", 0)},
+                "incoherent_cycles": self.incoherent_cycles,
                 "flag_methods": {str(k): v for k, v in self.icc_flag_methods.items()},
                 "balancing_cells_max": self.balancing_max,
                 "min_cell_v": round(self.min_cell_seen, 4),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from firmware.nodes.health_watch import HealthWatch, watch_task
 from firmware.runtime.node import Node, Task
 
 
@@ -24,6 +25,7 @@ class RearModule(Node):
         self._low = 0
         self.strip_events_sent = 0
         self.probe_devices()
+        self.health_watch = HealthWatch(self.devices)
         super().setup()
 
     def rate_table(self) -> list[Task]:
@@ -39,6 +41,7 @@ class RearModule(Node):
             Task("send_imu", 100, 200, self._send_imu, "tx"),
             Task("send_pressure", 10, 200, self._send_pressure, "tx"),
         ]
+        tasks.append(watch_task(self.health_watch))
         return tasks
 
     def _health(self, name: str, fresh: Any) -> int:
@@ -130,6 +133,9 @@ class RearModule(Node):
             "internal_sptw_pa": pa(sptw, 262143),
             "hsc_health": self._health("hsc", hsc), "bmp_health": self._health("bmp280", bmp),
             "sptw_health": self._health("sptw", sptw), "counter": self._count("p", 32)})
+
+    def summary(self) -> dict[str, Any]:
+        return {"health_events": self.health_watch.summary()}
 
     def health_bits(self) -> int:
         bits = 0

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from firmware.nodes.health_watch import HealthWatch, SequenceWatch, watch_task
 from firmware.runtime.heartbeat import HeartbeatMonitor
 from firmware.runtime.node import Node, Task
 from firmware.vehicle.ebp import EbpConfig, EmergencyBrakingProtocol, Phase
@@ -72,6 +73,10 @@ class VehicleController(Node):
         self.subscribe("BASE_CMD", self._on_base_cmd)
         self.subscribe("FRONT_ENV", self._on_front_env)
         self.probe_devices()
+        self.health_watch = HealthWatch(self.devices)
+        #: rolling counters of the frames the supervision relies on (the heartbeats, the
+        #: pose, the pads, the motor controller): a jump is a frame that never arrived
+        self.sequence_watch = SequenceWatch()
         super().setup()
 
     def rate_table(self) -> list[Task]:
@@ -86,6 +91,7 @@ class VehicleController(Node):
             Task("contactor_cmd", 10, 100, self._send_contactor_cmd, "tx"),
             Task("state", 10, 100, self._send_state, "tx"),
         ]
+        tasks.append(watch_task(self.health_watch))
         return tasks
 
     @property
@@ -94,7 +100,10 @@ class VehicleController(Node):
 
     # receive handlers ---------------------------------------------------------------------
     def _heartbeat_handler(self, peer: str):
+        stream = f"HB_{peer.upper()}"
+
         def on(sig: dict[str, Any], t_ns: int) -> None:
+            self.sequence_watch.check(stream, int(sig["counter"]), 256, t_ns)
             self.hb.beat(peer, int(sig["counter"]), int(sig["state"]), int(sig["health"]), t_ns)
         return on
 
@@ -107,14 +116,17 @@ class VehicleController(Node):
         return on
 
     def _on_pose(self, sig: dict[str, Any], t_ns: int) -> None:
+        self.sequence_watch.check("NAV_POSE", int(sig["counter"]), 16, t_ns)
         self.pose, self.pose_t = sig, t_ns
 
     def _on_pads(self, sig: dict[str, Any], t_ns: int) -> None:
+        self.sequence_watch.check("FRONT_BRAKE_GAP", int(sig["counter"]), 256, t_ns)
         self.pads = [float(sig[f"gap{i}_mm"]) if int(sig[f"health{i}"]) == 0 else None
                      for i in range(1, 5)]
         self.pads_t = t_ns
 
     def _on_mc_status(self, sig: dict[str, Any], t_ns: int) -> None:
+        self.sequence_watch.check("MC_STATUS", int(sig["counter"]), 256, t_ns)
         self.mc_status, self.mc_status_t = sig, t_ns
 
     def _on_bms_pack(self, sig: dict[str, Any], t_ns: int) -> None:
@@ -302,4 +314,9 @@ class VehicleController(Node):
                 "secondary_reasons": list(r.secondary_reasons),
                 "phase": self.ebp.phase.value},
             "heartbeats_lost": self.hb.lost(),
+            # a jump in a peer's rolling counter is a heartbeat that never arrived
+            "heartbeat_counter_jumps": {p: s.counter_jumps for p, s in self.hb.state.items()},
+            "health_events": self.health_watch.summary(),
+            "frames_missed": dict(sorted(self.sequence_watch.missed.items())),
+            "counter_gaps": self.sequence_watch.summary(),
         }

@@ -2,35 +2,33 @@
 
 Nominal: accelerate, coast, brake, stop before the track end, no emergency. A lost heartbeat
 and an emergency frame from the power node: emergency braking, then stopped with the HV
-contactors open and the fault latched; latencies measured on the simulated clock.
+contactors open and the fault latched; latencies measured on the simulated clock. The runs
+are shared with the fault matrix (``conftest.run_builtin``): each scenario runs once.
 """
 
 from __future__ import annotations
 
 import pytest
 
-from firmware.cli.run import SimRun
-from firmware.scenario import load_scenario
+
+@pytest.fixture(scope="module")
+def nominal(builtin_run):
+    return builtin_run("nominal")
 
 
 @pytest.fixture(scope="module")
-def nominal():
-    return SimRun(load_scenario("nominal")).run()
+def heartbeat_loss(builtin_run):
+    return builtin_run("heartbeat_loss")
 
 
 @pytest.fixture(scope="module")
-def heartbeat_loss():
-    return SimRun(load_scenario("heartbeat_loss")).run()
+def power_emergency(builtin_run):
+    return builtin_run("over_temperature")
 
 
 @pytest.fixture(scope="module")
-def power_emergency():
-    return SimRun(load_scenario("over_temperature")).run()
-
-
-@pytest.fixture(scope="module")
-def cell_short():
-    return SimRun(load_scenario("cell_internal_short")).run()
+def cell_short(builtin_run):
+    return builtin_run("cell_internal_short")
 
 
 def _states(result) -> list[str]:
@@ -68,12 +66,10 @@ def test_nominal_every_sensor_on_the_bus_and_fresh(nominal) -> None:
 
 
 def test_nominal_frame_rates_match_the_dictionary(nominal) -> None:
-    from collections import Counter
-
     from firmware.runtime.dictionary import MessageDictionary
 
     d = MessageDictionary()
-    counts = Counter(m.arbitration_id for m in nominal.can_log)
+    counts = nominal.frame_counts
     duration = nominal.summary["duration_s"]
     for m in d.db.messages:
         if not m.cycle_time or m.name.startswith("EMCY_"):
