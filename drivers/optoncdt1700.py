@@ -123,7 +123,18 @@ class FrameParser:
         self._aligned = False
 
     def feed(self, data: bytes) -> list[int]:
-        out: list[int] = []
+        n = len(data)
+        if (self._high is None and n and not n & 1 and min(data[0::2]) >= 0x80
+                and max(data[1::2]) < 0x80):
+            # every frame whole and in order (the normal stream): H, L, H, L, ... gives
+            # exactly what the byte loop below gives, with no resync to count
+            out = [((h & 0x7F) << 7) | lo for h, lo in zip(data[0::2], data[1::2], strict=True)]
+            self._aligned = True
+            stats = self.stats
+            stats.bytes += n
+            stats.frames += len(out)
+            return out
+        out = []
         high = self._high
         aligned = self._aligned
         resyncs = 0
@@ -244,20 +255,25 @@ class OptoNcdt1700(Driver):
         values = self.parser.feed(data)
         if not values:
             return None
-        valid: list[int] = []
-        for v in values:
-            if v <= DIGITAL_MAX_VALID:  # status_of(v) is OK
-                valid.append(v)
-            else:
-                st = status_of(v)
-                self.stats.error_codes[st.name] = self.stats.error_codes.get(st.name, 0) + 1
+        if max(values) <= DIGITAL_MAX_VALID:
+            valid = values  # all OK (the normal case)
+        else:
+            valid = []
+            for v in values:
+                if v <= DIGITAL_MAX_VALID:  # status_of(v) is OK
+                    valid.append(v)
+                else:
+                    st = status_of(v)
+                    self.stats.error_codes[st.name] = self.stats.error_codes.get(st.name, 0) + 1
         if valid and self.stuck_after_frames > 0:
-            # ``_track_stuck`` over the valid values, in one pass
-            same, last = self._same, self._last_valid
-            for v in valid:
-                same = same + 1 if v == last else 0
-                last = v
-            self._same, self._last_valid = same, last
+            # ``_track_stuck`` over the valid values: the run of equal values at the end,
+            # continued from the previous poll when every value equals the last one seen
+            n = len(valid)
+            j = n - 1
+            while j > 0 and valid[j - 1] == valid[j]:
+                j -= 1
+            same = self._same + n if j == 0 and valid[0] == self._last_valid else n - 1 - j
+            self._same, self._last_valid = same, valid[-1]
             self.health.stuck = same + 1 >= self.stuck_after_frames
         latest = values[-1]
         status = status_of(latest)

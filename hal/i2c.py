@@ -49,6 +49,9 @@ class I2cDevice:
             raise ValueError(f"I2C address 0x{addr:02X} outside 0x03..0x77")
         self.bus = bus
         self.addr = addr
+        #: (pointer bytes, length) -> the two messages of a combined read; messages are
+        #: frozen, so one pair serves every read of the same register burst
+        self._rd_msgs: dict[tuple[bytes, int], tuple[I2cMsg, I2cMsg]] = {}
 
     def write(self, data: bytes) -> None:
         self.bus.transfer([I2cMsg.write(self.addr, data)])
@@ -58,10 +61,12 @@ class I2cDevice:
 
     def write_read(self, data: bytes, length: int) -> bytes:
         """Write ``data``, repeated start, read ``length`` bytes."""
-        out = self.bus.transfer(
-            [I2cMsg.write(self.addr, data), I2cMsg.read_msg(self.addr, length)]
-        )
-        return out[0]
+        pair = self._rd_msgs.get((data, length)) if type(data) is bytes else None
+        if pair is None:
+            pair = (I2cMsg.write(self.addr, data), I2cMsg.read_msg(self.addr, length))
+            if type(data) is bytes and len(self._rd_msgs) < 256:
+                self._rd_msgs[(data, length)] = pair
+        return self.bus.transfer([pair[0], pair[1]])[0]
 
     def __repr__(self) -> str:
         return f"I2cDevice({self.bus.name}, 0x{self.addr:02X})"

@@ -138,6 +138,10 @@ class PerByteCrc8Framing:
         return bytes(out)
 
 
+#: ``bytes([b])`` for every byte value, made once
+_BYTES = tuple(bytes([b]) for b in range(256))
+
+
 class I2cRegisterTransport:
     """Register pointer write, repeated start, read (one combined transfer)."""
 
@@ -146,9 +150,10 @@ class I2cRegisterTransport:
         self.framing = framing
 
     def read(self, addr: int, length: int) -> bytes:
+        ptr = _BYTES[addr] if 0 <= addr < 256 else bytes([addr])
         if self.framing is None:
-            return self.dev.write_read(bytes([addr]), length)
-        raw = self.dev.write_read(bytes([addr]), self.framing.read_length(length))
+            return self.dev.write_read(ptr, length)
+        raw = self.dev.write_read(ptr, self.framing.read_length(length))
         return self.framing.unframe_read(self.dev.addr, raw)
 
     def write(self, addr: int, data: bytes) -> None:

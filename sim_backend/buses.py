@@ -38,7 +38,8 @@ class SimI2cBus:
         if not msgs:
             return []
         addr = msgs[0].addr
-        if len(msgs) > 1 and any(m.addr != addr for m in msgs):
+        n = len(msgs)
+        if n > 1 and (msgs[1].addr != addr if n == 2 else any(m.addr != addr for m in msgs)):
             # one combined transfer could address several chips; none of ours does
             out: list[bytes] = []
             for m in msgs:

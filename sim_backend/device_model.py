@@ -188,8 +188,10 @@ class RegisterFileModel(DeviceModel):
             out = bytes(self.read_reg(addr + i) for i in range(length))
         else:
             out = bytes(getter(self.regs)) if length > 1 else bytes((getter(self.regs),))
-        self.access_log.append((self.t_ns, "r", addr, length))
-        return self.corrupt(out)
+        self.access_log.append((self.world.t_ns, "r", addr, length))
+        if self.faults.corrupt_next_reads > 0:  # ``corrupt`` returns the data as is otherwise
+            return self.corrupt(out)
+        return out
 
     def _burst_getter(self, addr: int, length: int) -> Callable[[dict], Any] | None:
         """An ``itemgetter`` over a burst whose every address is a readable register, made

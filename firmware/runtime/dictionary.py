@@ -3,6 +3,10 @@
 Receive is hardened: an unknown identifier, a wrong length, or a payload cantools cannot
 decode (or that lies outside a signal's range) is counted by reason and dropped, never
 raised into node logic.
+
+Encode and decode go through ``hal.can_codec.MessageCodec``: the layouts cantools reads
+from the DBC, precompiled once per message, with cantools' strict semantics (pinned by
+``tests/perf_equivalence/test_codec_equivalence.py``).
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ from typing import Any
 import can
 import cantools
 from cantools.database.can import Database, Message
+
+from hal.can_codec import MessageCodec
 
 DBC_PATH = Path(str(resources.files("firmware") / "dbc" / "pod.dbc"))
 
@@ -48,16 +54,39 @@ class MessageDictionary:
         self.by_id: dict[int, Message] = {m.frame_id: m for m in self.db.messages}
         attr = self.db.dbc.attributes.get("Baudrate") if self.db.dbc else None
         self.bitrate = int(attr.value) if attr is not None else 500_000
+        self._codecs: dict[str, MessageCodec] = {
+            m.name: MessageCodec(m) for m in self.db.messages}
+        #: per identifier: message, codec, each ranged signal's (name, low, high) with the
+        #: half-LSB tolerance already applied, and the message's extended flag, length and
+        #: name (cantools properties, read once: the database is not changed after loading)
+        self._rx: dict[int, tuple[Message, MessageCodec, tuple[tuple[str, Any, Any], ...],
+                                  bool, int, str]] = {}
+        #: per name: codec, identifier, extended flag, length
+        self._tx: dict[str, tuple[MessageCodec, int, bool, int]] = {
+            m.name: (self._codecs[m.name], m.frame_id, m.is_extended_frame, m.length)
+            for m in self.db.messages}
+        for m in self.db.messages:
+            limits = []
+            for sig in m.signals:
+                eps = abs(sig.scale) * 0.5
+                lo = None if sig.minimum is None else sig.minimum - eps
+                hi = None if sig.maximum is None else sig.maximum + eps
+                if lo is not None or hi is not None:
+                    limits.append((sig.name, lo, hi))
+            self._rx[m.frame_id] = (m, self._codecs[m.name], tuple(limits),
+                                    m.is_extended_frame, m.length, m.name)
+        #: (identifier, payload) -> decoded signals, or the drop reason: decoding is a pure
+        #: function of the two, and each frame on the wire reaches several nodes
+        self._decoded: dict[tuple[int, bytes], dict[str, Any] | str] = {}
 
     def message(self, name: str) -> Message:
         return self.by_name[name]
 
     def encode(self, name: str, signals: dict[str, Any]) -> can.Message:
         """Encode with strict range checking (cantools raises on an out-of-range value)."""
-        m = self.by_name[name]
-        data = m.encode(signals, scaling=True, strict=True)
-        return can.Message(arbitration_id=m.frame_id, is_extended_id=m.is_extended_frame,
-                           data=data, dlc=m.length)
+        codec, frame_id, extended, length = self._tx[name]
+        return can.Message(arbitration_id=frame_id, is_extended_id=extended,
+                           data=codec.encode(signals), dlc=length)
 
     def decode(self, msg: can.Message, counters: RxCounters | None = None,
                wanted: frozenset[int] | None = None) -> tuple[str, dict[str, Any]] | None:
@@ -69,30 +98,49 @@ class MessageDictionary:
             return self._drop(c, "error_or_remote")
         if msg.is_fd:
             return self._drop(c, "fd_on_classic_bus")
-        m = self.by_id.get(msg.arbitration_id)
-        if m is None or msg.is_extended_id != m.is_extended_frame:
+        entry = self._rx.get(msg.arbitration_id)
+        if entry is None or msg.is_extended_id != entry[3]:
             return self._drop(c, "unknown_id")
+        m, codec, limits, _ext, length, name = entry
         if wanted is not None and msg.arbitration_id not in wanted:
             if c is not None:
                 c.filtered += 1
             return None
-        if len(msg.data) != m.length or msg.dlc != m.length:
+        data = msg.data
+        if len(data) != length or msg.dlc != length:
             return self._drop(c, "wrong_dlc")
-        try:
-            values = m.decode(bytes(msg.data), decode_choices=False, scaling=True)
-        except Exception:  # noqa: BLE001 - cantools raises several types; all mean "bad frame"
-            return self._drop(c, "undecodable")
-        for sig in m.signals:
-            v = values.get(sig.name)
-            if not isinstance(v, int | float):
-                return self._drop(c, "undecodable")
-            lo, hi = sig.minimum, sig.maximum
-            eps = abs(sig.scale) * 0.5
-            if (lo is not None and v < lo - eps) or (hi is not None and v > hi + eps):
-                return self._drop(c, "out_of_range")
+        payload = bytes(data)
+        key = (msg.arbitration_id, payload)
+        outcome = self._decoded.get(key)
+        if outcome is None:
+            outcome = self._decode_checked(m, codec, limits, payload)
+            if len(self._decoded) >= 4096:
+                self._decoded.clear()
+            self._decoded[key] = outcome
+        if type(outcome) is str:
+            return self._drop(c, outcome)
         if c is not None:
             c.accepted += 1
-        return m.name, dict(values)
+        return name, dict(outcome)  # a fresh dict per receiver, as a decode gives
+
+    @staticmethod
+    def _decode_checked(m: Message, codec: MessageCodec,
+                        limits: tuple[tuple[str, Any, Any], ...],
+                        payload: bytes) -> dict[str, Any] | str:
+        """The decoded signals of a payload of the right length, or why it is dropped."""
+        try:
+            values = codec.decode(payload)
+        except Exception:  # noqa: BLE001 - cantools raises several types; all mean "bad frame"
+            return "undecodable"
+        if not codec.fast:  # the precompiled decoder only ever yields numbers
+            for sig in m.signals:
+                if not isinstance(values.get(sig.name), int | float):
+                    return "undecodable"
+        for sig_name, lo, hi in limits:
+            v = values[sig_name]
+            if (lo is not None and v < lo) or (hi is not None and v > hi):
+                return "out_of_range"
+        return values
 
     @staticmethod
     def _drop(c: RxCounters | None, reason: str) -> None:

@@ -153,6 +153,10 @@ class Node:
         """Poll one driver at ``rate_hz``; publish each new sample as topic ``dev_name``;
         run the driver's periodic config re-check when it is due."""
         drv = self.devices[dev_name]
+        topics = self.topics
+        # ``Driver.recheck_due`` (drivers/base.py) inline, unless a driver brings its own
+        own_recheck = getattr(getattr(type(drv), "recheck_due", None), "__qualname__",
+                              None) != "Driver.recheck_due"
 
         def run(t_ns: int) -> None:
             if not drv.probed:
@@ -160,11 +164,16 @@ class Node:
                     return  # still booting: nothing is expected of it yet
                 self._probe_one(dev_name, drv, t_ns)
                 return
-            if drv.recheck_due(t_ns):
-                drv.check_config(t_ns)
+            if own_recheck:
+                if drv.recheck_due(t_ns):
+                    drv.check_config(t_ns)
+            else:
+                last = drv._last_recheck_ns
+                if last is None or t_ns - last >= drv.recheck_period_ns:
+                    drv.check_config(t_ns)
             sample = drv.poll(t_ns)
             if sample is not None:
-                self.topics.publish(dev_name, sample, t_ns)
+                topics.publish(dev_name, sample, t_ns)
 
         return Task(f"poll_{dev_name}", rate_hz, budget_us, run, "poll")
 

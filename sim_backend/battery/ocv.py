@@ -95,13 +95,16 @@ class OcvTable:
         self._c1 = np.concatenate(([d[0]], d[:-1], [d[-1]]))
         self._c2 = np.concatenate((zero, (3.0 * delta - 2.0 * d[:-1] - d[1:]) / h, zero))
         self._c3 = np.concatenate((zero, (d[:-1] + d[1:] - 2.0 * delta) / (h * h), zero))
+        # the five per-interval rows stacked: one gather per call instead of five
+        self._coef = np.vstack((self._origin, self._c0, self._c1, self._c2, self._c3))
 
     def ocv_v(self, soc: np.ndarray | float) -> np.ndarray:
         """Open-circuit voltage for each SOC (fraction)."""
         s = np.asarray(soc, dtype=float)
-        k = np.searchsorted(self._x, s, side="right")
-        u = s - self._origin[k]
-        return self._c0[k] + u * (self._c1[k] + u * (self._c2[k] + u * self._c3[k]))
+        k = self._x.searchsorted(s, side="right")
+        origin, c0, c1, c2, c3 = self._coef.take(k, axis=-1)
+        u = s - origin
+        return c0 + u * (c1 + u * (c2 + u * c3))
 
     def slope_v_per_unit(self, soc: np.ndarray | float) -> np.ndarray:
         """dOCV/dSOC in volts per unit SOC."""

@@ -112,12 +112,21 @@ class BatteryPack:
         self._ambient_c = np.full(n, float(ambient_c))
         self._heat_extra_w = np.zeros(n)
         self._g_short = np.zeros(n)  # 1/R_short, 0 = healthy
+        self._shorted = False  # any _g_short != 0 (kept by the fault methods, its only writers)
+        self._extra_heat = False  # any _heat_extra_w != 0 (idem)
         self._r_tab = np.zeros(n)
         self._i_bal = np.zeros(n)
         self._r_tab_any = False
         self._load_a = 0.0
         self._decay_dt = -1.0
         self._decay: tuple[np.ndarray, np.ndarray, float] = (self._v1, self._v2, 1.0)
+        #: OCV of the SOC array it was computed from (``_soc`` is replaced, never changed in
+        #: place, by ``step``): the terminal voltages after a step and the next step need the
+        #: same curve values, computed once
+        self._ocv_of: np.ndarray | None = None
+        self._rc_key: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._rc_gain: tuple[np.ndarray, np.ndarray] = (self._v1, self._v2)
+        self._ocv_val: np.ndarray = self._soc
         self.time_s = 0.0
         # bookkeeping, integrated over every step (per cell)
         self.charge_out_ah = np.zeros(n)  # integral of the cell's internal current
@@ -147,9 +156,18 @@ class BatteryPack:
         scale = np.exp(-k * (self._temp_c - self.cell.reference_temp_c))
         return self._r0_base * scale, self._r1_base * scale, self._r2_base * scale
 
+    def _ocv_v(self) -> np.ndarray:
+        """``ocv.ocv_v(self._soc)``, cached on the identity of the SOC array (callers never
+        change the returned array in place)."""
+        soc = self._soc
+        if soc is not self._ocv_of:
+            self._ocv_val = self.ocv.ocv_v(soc)
+            self._ocv_of = soc
+        return self._ocv_val
+
     def _emf_v(self) -> np.ndarray:
         """Open-circuit voltage including hysteresis, minus the RC polarisation."""
-        emf = self.ocv.ocv_v(self._soc) - self._v1 - self._v2
+        emf = self._ocv_v() - self._v1 - self._v2
         if self.cell.hysteresis_v != 0.0:
             emf = emf + self.cell.hysteresis_v * self._h
         return emf
@@ -158,41 +176,52 @@ class BatteryPack:
         """Voltage across the electrodes, solving the short's parallel path:
         v = e - R0*(I_ext + v*g)  ->  v = (e - R0*I_ext) / (1 + R0*g)."""
         i_ext = load_a + self._i_bal
+        if not self._shorted:
+            return self._emf_v() - r0 * i_ext  # / (1 + R0*0) = / 1.0: the same numbers
         return (self._emf_v() - r0 * i_ext) / (1.0 + r0 * self._g_short)
 
     # ----------------------------------------------------------------- stepping
     def step(self, dt_s: float, current_a: float) -> None:
         """Advance all cells by ``dt_s`` with the pack load ``current_a`` (+ = discharge)
-        held constant over the step (exact exponential update of the RC branches)."""
+        held constant over the step (exact exponential update of the RC branches).
+
+        Terms that are exactly zero for a healthy pack (no short, no extra heat) are left
+        out: each would add a signed zero to a non-negative sum or an accumulator, which
+        changes no bit of the result."""
         if dt_s <= 0.0:
             raise ValueError("dt_s must be positive")
         c = self.cell
         load = float(current_a)
         r0, r1, r2 = self._resistances()
         i_ext = load + self._i_bal
-        emf = self.ocv.ocv_v(self._soc)
+        emf = self._ocv_v()
         if c.hysteresis_v != 0.0:
             emf = emf + c.hysteresis_v * self._h
-        v_el = (emf - self._v1 - self._v2 - r0 * i_ext) / (1.0 + r0 * self._g_short)
-        i_short = v_el * self._g_short
+        v1, v2 = self._v1, self._v2
+        g = self._g_short
+        shorted = self._shorted
+        if shorted:
+            v_el = (emf - v1 - v2 - r0 * i_ext) / (1.0 + r0 * g)
+        else:
+            v_el = emf - v1 - v2 - r0 * i_ext
+        i_short = v_el * g
         i_cell = i_ext + i_short
         # bookkeeping with the start-of-step operating point
-        heat_w = (
-            i_cell * i_cell * r0
-            + self._v1 * self._v1 / r1
-            + self._v2 * self._v2 / r2
-            + v_el * i_short
-        )
+        heat_w = i_cell * i_cell * r0 + v1 * v1 / r1 + v2 * v2 / r2
+        if shorted:
+            heat_w = heat_w + v_el * i_short
         self.chemical_energy_j += emf * i_cell * dt_s
         self.terminal_energy_j += v_el * i_ext * dt_s
         self.heat_j += heat_w * dt_s
         dq_ah = i_cell * (dt_s / 3600.0)
         self.charge_out_ah += dq_ah
-        self.short_charge_ah += i_short * (dt_s / 3600.0)
+        if shorted:
+            self.short_charge_ah += i_short * (dt_s / 3600.0)
         # electrical states
         a1, a2, a_th = self._decays(dt_s)
-        self._v1 = a1 * self._v1 + (1.0 - a1) * r1 * i_cell
-        self._v2 = a2 * self._v2 + (1.0 - a2) * r2 * i_cell
+        k1, k2 = self._rc_gains(r1, r2)
+        self._v1 = a1 * v1 + k1 * i_cell
+        self._v2 = a2 * v2 + k2 * i_cell
         if c.coulomb_efficiency != 1.0:
             dq_ah = dq_ah * np.where(i_cell < 0.0, c.coulomb_efficiency, 1.0)
         self._soc = self._soc - dq_ah / self.capacity_ah
@@ -200,7 +229,7 @@ class BatteryPack:
             decay = np.exp(-np.abs(c.hysteresis_rate * dq_ah / self.capacity_ah))
             self._h = decay * self._h - (1.0 - decay) * np.sign(i_cell)
         # thermal node: exact first-order response to this step's heat
-        p_w = heat_w + self._heat_extra_w
+        p_w = heat_w + self._heat_extra_w if self._extra_heat else heat_w
         if self._r_tab_any:
             tab_w = load * load * self._r_tab
             self.tab_heat_j += tab_w * dt_s
@@ -209,6 +238,16 @@ class BatteryPack:
         self._temp_c = t_ss + (self._temp_c - t_ss) * a_th
         self._load_a = load
         self.time_s += dt_s
+
+    def _rc_gains(self, r1: np.ndarray, r2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(1 - a1) * R1 and (1 - a2) * R2 (the products the RC update starts with, left to
+        right), cached while the decays and the resistance arrays stay the same objects."""
+        a1, a2, _ = self._decay
+        key = self._rc_key
+        if key is None or key[0] is not a1 or key[1] is not r1 or key[2] is not r2:
+            self._rc_gain = ((1.0 - a1) * r1, (1.0 - a2) * r2)
+            self._rc_key = (a1, r1, r2)
+        return self._rc_gain
 
     def _decays(self, dt_s: float) -> tuple[np.ndarray, np.ndarray, float]:
         """exp(-dt/tau) of both RC branches and the thermal node, cached per dt."""
@@ -248,9 +287,11 @@ class BatteryPack:
         if r_short_ohm <= 0.0:
             raise ValueError("r_short_ohm must be positive")
         self._g_short[self._check_cell(cell)] = 1.0 / r_short_ohm
+        self._shorted = bool(np.any(self._g_short != 0.0))
 
     def clear_internal_short(self, cell: int) -> None:
         self._g_short[self._check_cell(cell)] = 0.0
+        self._shorted = bool(np.any(self._g_short != 0.0))
 
     def inject_tab_resistance(self, cell: int, r_tab_ohm: float) -> None:
         """Extra series resistance between ``cell`` and its sense point (corroded or
@@ -266,6 +307,7 @@ class BatteryPack:
         """Force a heat input (W) into ``cell`` and/or change its local ambient."""
         i = self._check_cell(cell)
         self._heat_extra_w[i] = heat_w
+        self._extra_heat = bool(np.any(self._heat_extra_w != 0.0))
         if ambient_c is not None:
             self._ambient_c[i] = ambient_c
 
@@ -275,15 +317,20 @@ class BatteryPack:
 
     def clear_faults(self) -> None:
         self._g_short[:] = 0.0
+        self._shorted = False
         self._r_tab[:] = 0.0
         self._r_tab_any = False
         self._heat_extra_w[:] = 0.0
+        self._extra_heat = False
 
     # ----------------------------------------------------------------- accessors
     def cell_voltages_v(self) -> np.ndarray:
         """Cell voltages at the sense points, at the present state and load current."""
         r0 = self._resistances()[0]
-        return self._electrode_v(r0, self._load_a) - self._r_tab * self._load_a
+        v = self._electrode_v(r0, self._load_a)
+        if not self._r_tab_any:
+            return v  # minus 0 * I: the same numbers (cell voltages are never -0.0)
+        return v - self._r_tab * self._load_a
 
     def pack_voltage_v(self) -> float:
         return float(np.sum(self.cell_voltages_v()))

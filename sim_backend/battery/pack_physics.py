@@ -17,6 +17,8 @@ import numpy as np
 from sim_backend.battery.pack import BatteryPack
 from sim_backend.world import World
 
+_MIN, _MAX, _SUM = np.minimum.reduce, np.maximum.reduce, np.add.reduce
+
 
 class PackPhysics:
     def __init__(
@@ -50,15 +52,17 @@ class PackPhysics:
         if t_ns < self._next_ns:
             return
         self._next_ns += self.step_ns
-        self.pack.step(self.step_ns * 1e-9, self.load_a())
-        self._v_cache = self.pack.cell_voltages_v()
-        self.min_cell_v = min(self.min_cell_v, float(self._v_cache.min()))
-        self.max_cell_v = max(self.max_cell_v, float(self._v_cache.max()))
-        self.max_temp_c = max(self.max_temp_c, float(self.pack.temperatures_c().max()))
+        pack = self.pack
+        pack.step(self.step_ns * 1e-9, self.load_a())
+        v = self._v_cache = pack.cell_voltages_v()
+        # the ufunc reductions ndarray.min/max/sum call, without the method wrappers (and
+        # without the copy ``temperatures_c`` makes)
+        self.min_cell_v = min(self.min_cell_v, float(_MIN(v)))
+        self.max_cell_v = max(self.max_cell_v, float(_MAX(v)))
+        self.max_temp_c = max(self.max_temp_c, float(_MAX(pack._temp_c)))
         if self.name == "hv":
-            self.world.elec.hv_bus_v = (
-                float(self._v_cache.sum()) if (self.world.elec.hv_contactor_closed) else 0.0
-            )
+            elec = self.world.elec
+            elec.hv_bus_v = float(_SUM(v)) if elec.hv_contactor_closed else 0.0
 
     def voltages(self) -> np.ndarray:
         return self._v_cache

@@ -77,6 +77,7 @@ _UNCHECKED = object()
 _ZEROS15 = [0.0] * 15
 _WORDS22 = struct.Struct("<22h")
 _OUTPUT_WORD_ADDRS = range(0x08, 0x08 + 44)
+_QUA_LSB = float(1 << 14)
 
 OPR_CONFIG = 0x00
 FUSION_MODES = frozenset(range(0x08, 0x0D))
@@ -390,13 +391,13 @@ class Bno055Model(RegisterFileModel):
             return 0
         elapsed = (self.t_ns - self._calib_start_ns) * 1e-9
         ramps, scale = self.calib_ramp_s, self.calib_ramp_scale
-
-        def level(k: str) -> int:
+        levels = []
+        for k in (("sys", "gyr", "acc", "mag") if self._mode in MAG_MODES
+                  else ("sys", "gyr", "acc")):
             ramp = ramps[k] * scale
-            return 3 if ramp <= 0 else min(3, int(3 * elapsed / ramp))
-
-        m = level("mag") if self._mode in MAG_MODES else 0
-        return (level("sys") << 6) | (level("gyr") << 4) | (level("acc") << 2) | m
+            levels.append(3 if ramp <= 0 else min(3, int(3 * elapsed / ramp)))
+        m = levels[3] if len(levels) == 4 else 0
+        return (levels[0] << 6) | (levels[1] << 4) | (levels[2] << 2) | m
 
     def _truth_attitude(self) -> tuple[float, float, float]:
         pod = self.world.pod
@@ -443,24 +444,31 @@ class Bno055Model(RegisterFileModel):
         b0, b1, b2 = self.bias_lia
         lia = (lia_x + b0 + z[6], 0.0 + b1 + z[7], 0.0 + b2 + z[8])
         acc = (lia[0] + grav[0], lia[1] + grav[1], lia[2] + grav[2])
-        gyr = (z[9], z[10], z[11])
-        mx, my, mz = _rotate_into_body(self.earth_field_ut, h, rr, pp)
-        mag = (mx + z[12], my + z[13], mz + z[14])
+        # ``_rotate_into_body(earth_field, h, rr, pp)`` with the roll and pitch sines and
+        # cosines above (the same values it would compute)
+        ch, sh = cos(h), sin(h)
+        v0, v1, v2 = self.earth_field_ut
+        mag = ((ch * cp) * v0 + (sh * cp) * v1 + (-sp) * v2 + z[12],
+               (ch * sp * sr - sh * cr) * v0 + (sh * sp * sr + ch * cr) * v1 + (cp * sr) * v2
+               + z[13],
+               (ch * sp * cr + sh * sr) * v0 + (sh * sp * cr - ch * sr) * v1 + (cp * cr) * v2
+               + z[14])
         quat = euler_to_quaternion(h, rr, pp)
-
-        def q(values: tuple[float, ...], lsb: float, on: bool) -> list[int]:
-            if not on:
-                return [0] * len(values)
-            return [-32768 if (x := round(v * lsb)) < -32768 else 32767 if x > 32767 else x
-                    for v in values]
-
         eul_pitch = -pitch_n if unit & 0x80 else pitch_n  # Android flips pitch (UNVERIFIED)
-        # the 22 little-endian words 0x08..0x33: ACC, MAG, GYR, EUL, QUA, LIA, GRV
-        words = (q(acc, acc_lsb, mode in ACC_MODES) + q(mag, 16.0, mode in MAG_MODES)
-                 + q(gyr, gyr_lsb, mode in GYR_MODES)
-                 + q((heading_n, roll_n, eul_pitch), eul_lsb, fusion)
-                 + q(quat, float(1 << 14), fusion) + q(lia, acc_lsb, fusion)
-                 + q(grav, acc_lsb, fusion))
+        # the 22 little-endian words 0x08..0x33: ACC, MAG, GYR, EUL, QUA, LIA, GRV; a sensor
+        # the mode leaves off reads 0, the others round(value * lsb) saturated to s16
+        words = []
+        put = words.extend
+        for values, lsb, on in ((acc, acc_lsb, mode in ACC_MODES), (mag, 16.0, mode in MAG_MODES),
+                                ((z[9], z[10], z[11]), gyr_lsb, mode in GYR_MODES),
+                                ((heading_n, roll_n, eul_pitch), eul_lsb, fusion),
+                                (quat, _QUA_LSB, fusion), (lia, acc_lsb, fusion),
+                                (grav, acc_lsb, fusion)):
+            if on:
+                put([-32768 if (x := round(v * lsb)) < -32768 else 32767 if x > 32767 else x
+                     for v in values])
+            else:
+                put([0] * len(values))
         r.update(zip(_OUTPUT_WORD_ADDRS, _WORDS22.pack(*words), strict=True))
         temp_c = self.truth("temperature_c", float(getattr(self.world.env, self.temp_source)))
         # degF: 1 LSB = 2 degF (UNVERIFIED, see the driver)

@@ -109,6 +109,9 @@ from hal.regmap import crc8
 from sim_backend.device_model import RegDef, RegisterFileModel, UnexpectedAccess
 from sim_backend.world import World
 
+#: crc8([b]) for every byte (the table ``crc8`` itself walks: poly 0x07, init 0)
+_CRC8 = tuple(crc8([b]) for b in range(256))
+
 
 @runtime_checkable
 class CellSource(Protocol):
@@ -583,10 +586,13 @@ class Bq769x0Model(RegisterFileModel):
         else:
             n = (length + 1) // 2
             buf = bytearray()
+            table = _CRC8
+            read_reg = self.read_reg
             for i in range(n):
-                b = self.read_reg(start + i)
-                c = crc8([(addr7 << 1) | 1, b] if i == 0 else [b])
-                buf += bytes([b, c])
+                b = read_reg(start + i)
+                # crc8([(addr7 << 1) | 1, b]) for the first byte, crc8([b]) after it
+                buf.append(b)
+                buf.append(table[table[((addr7 << 1) | 1) & 0xFF] ^ b] if i == 0 else table[b])
             raw = bytes(buf[:length])
             self._pointer += n
         self.access_log.append((self.t_ns, "r", start, length))

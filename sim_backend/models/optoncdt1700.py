@@ -168,11 +168,14 @@ class OptoNcdt1700Model(DeviceModel):
         t0 = self._t0
         k0 = self._k
         stamps: list[int] = []
+        k = k0
+        limit = now - two
         while True:
-            t_k = t0 + int(round((k0 + len(stamps)) * period_ns))
-            if t_k + two > now:
+            t_k = t0 + round(k * period_ns)
+            if t_k > limit:
                 break
             stamps.append(t_k)
+            k += 1
         n = len(stamps)
         if n == 0:
             return
@@ -186,10 +189,15 @@ class OptoNcdt1700Model(DeviceModel):
             noise = [0.0] * n
         mr = self.measuring_range_mm
         too_close, too_far = -0.01 * mr, 1.01 * mr
-        out = bytearray(2 * n)
-        for j, t_k in enumerate(stamps):
-            frac = 1.0 if span <= 0 else min(max((t_k - last_pump) / span, 0.0), 1.0)
-            x = last_truth + slope * frac + noise[j]
+        out: list[int] = []
+        put = out.append
+        for t_k, z in zip(stamps, noise, strict=True):
+            if span <= 0:
+                frac = 1.0
+            else:  # min(max(f, 0.0), 1.0), without the calls
+                frac = (t_k - last_pump) / span
+                frac = 0.0 if frac < 0.0 else 1.0 if frac > 1.0 else frac
+            x = last_truth + slope * frac + z
             # ``_digital`` inline: error codes outside -1 %..101 % MR, else ``mm_to_digital``
             if x < too_close:
                 d = CODE_TOO_CLOSE
@@ -198,8 +206,8 @@ class OptoNcdt1700Model(DeviceModel):
             else:
                 d = round((x / mr + 0.01) / SCALE)
                 d = 0 if d < 0 else DIGITAL_MAX_VALID if d > DIGITAL_MAX_VALID else d
-            out[2 * j] = 0x80 | (d >> 7)
-            out[2 * j + 1] = d & 0x7F
+            put(0x80 | (d >> 7))
+            put(d & 0x7F)
         assert self.port is not None
         self.port.emit(bytes(out))
         self.bytes_sent += 2 * n

@@ -144,6 +144,32 @@ class StripSensorModel(DeviceModel, SubstepMotion):
 
     def boundaries(self, lo: float, hi: float) -> Iterable[tuple[float, object]]:
         """Strip edges in pod coordinates for each sensor, lo < b <= hi."""
+        if self._virtual is not None:
+            return self._boundaries_gen(lo, hi)
+        # the real track, as ``_boundaries_gen`` walks it (same edges, same order), as a
+        # list: nearly every sub-step crosses nothing, so the generators were most of it
+        track = self.world.track
+        w = track.strip_width_m
+        strips = self._track_strips()
+        missing = track.missing_strips
+        out: list[tuple[float, object]] = []
+        i = 0
+        for off in self.offsets:
+            for k in range(bisect.bisect_left(strips, lo + off - w),
+                           bisect.bisect_right(strips, hi + off)):
+                if k in missing:
+                    continue
+                start = strips[k]
+                b = start - off
+                if lo < b <= hi:
+                    out.append((b, (i, ("r", k), "near")))
+                b = start + w - off
+                if lo < b <= hi:
+                    out.append((b, (i, ("r", k), "far")))
+            i += 1
+        return out
+
+    def _boundaries_gen(self, lo: float, hi: float) -> Iterable[tuple[float, object]]:
         w = self.world.track.strip_width_m
         for i, off in enumerate(self.offsets):
             for sid, start in self._strips_between(lo + off - w, hi + off):

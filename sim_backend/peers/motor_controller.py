@@ -52,6 +52,7 @@ import can
 import cantools
 from cantools.database.can import Database, Message
 
+from hal.can_codec import MessageCodec
 from hal.errors import HalError
 from sim_backend.can_bus import SimCanBus, SimCanNetwork
 from sim_backend.peers.inverter import AveragedInverter
@@ -122,6 +123,8 @@ class PeerPort:
         self.db = db if db is not None else pod_database()
         self.by_name: dict[str, Message] = {m.name: m for m in self.db.messages}
         self.by_id: dict[int, Message] = {m.frame_id: m for m in self.db.messages}
+        # cantools' layouts precompiled once per message (same bytes, same strict errors)
+        self._codecs: dict[str, MessageCodec] = {m.name: MessageCodec(m) for m in self.db.messages}
         self._ranges: dict[str, list[tuple[str, float, float]]] = {
             m.name: [(s.name, float(s.minimum), float(s.maximum)) for s in m.signals
                      if s.minimum is not None and s.maximum is not None]
@@ -139,10 +142,10 @@ class PeerPort:
             self.network.advance_to(t_ns)
 
     def encode(self, name: str, signals: dict[str, Any]) -> can.Message:
-        m = self.by_name[name]
-        data = m.encode(signals, scaling=True, strict=True)
-        return can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=data,
-                           dlc=m.length)
+        codec = self._codecs[name]
+        m = codec.message
+        return can.Message(arbitration_id=m.frame_id, is_extended_id=False,
+                           data=codec.encode(signals), dlc=m.length)
 
     def send(self, name: str, signals: dict[str, Any]) -> bool:
         return self.send_raw(self.encode(name, signals))
@@ -162,7 +165,7 @@ class PeerPort:
         interrupt drains the message RAM). A bus-off controller receives nothing."""
         bus = self.bus
         q = bus.rx_queue
-        if not q or bus.bus_off:
+        if not q or bus._bus_off:
             return []
         now_s = self.network.now_ns * 1e-9 + 1e-12
         out = []
@@ -177,7 +180,7 @@ class PeerPort:
             self.bad_frames += 1
             return None
         try:
-            sig = expected.decode(bytes(msg.data), decode_choices=False, scaling=True)
+            sig = self._codecs[expected.name].decode(bytes(msg.data))
         except Exception:  # noqa: BLE001 - any decode failure is a bad frame, never raised
             self.bad_frames += 1
             return None
