@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench bench-nav bench-bms clean
+.PHONY: run test lint bench bench-nav bench-bms bench-perf clean kernel-test
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), "Python 3.11+ needed"'
@@ -24,13 +24,21 @@ test: $(STAMP)
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest
 
-bench: bench-nav bench-bms
+# boots a Linux kernel in a VM (virtme-ng; TCG without KVM) and runs tests/kernel there:
+# SocketCAN on vcan, i2c-dev on i2c-stub, hybrid mode on vcan0 (docs/kernel_test.md)
+kernel-test: $(STAMP)
+	bash kernel_test/run.sh
+
+bench: bench-nav bench-bms bench-perf
 
 bench-nav: $(STAMP)
 	$(PY) -m bench.nav_bench
 
 bench-bms: $(STAMP)
 	$(PY) -m bench.bms_bench
+
+bench-perf: $(STAMP)
+	$(PY) -m bench.perf_bench
 
 clean:
 	rm -rf $(VENV) runs bench-results .pytest_cache .ruff_cache *.egg-info

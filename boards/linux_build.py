@@ -7,7 +7,8 @@ for each node: a ``LinuxCanBus`` on the board's first ``[[can]]`` port and a
 
 Handles per transport (``boards/schema.py``):
 
-* ``i2c``: one ``LinuxI2cBus`` per ``[[i2c]]`` adapter, an ``I2cDevice(bus, address)``;
+* ``i2c``: one ``LinuxI2cBus`` per ``[[i2c]]`` adapter, an ``I2cDevice(bus, address)``, the
+  chip's SMBus layout (``I2C_SMBUS_LAYOUTS``) declared on the bus;
 * ``spi``: ``LinuxSpiDevice(device_prefix + cs)`` with the device's mode and clock;
 * ``serial``: one ``LinuxSerialPort`` per ``[[serial]]`` tty; ``bno055_uart`` wraps it in
   ``drivers.bno055_uart.Bno055UartTransport``;
@@ -50,6 +51,10 @@ GPIO_DIRECTIONS: dict[str, tuple[str, ...]] = {
     "generic,tachometer": ("in_edges",),
 }
 NODE_ORDER = {"power": 0, "rear": 1, "front": 2, "nav": 3, "vehicle": 4}
+#: register layout of the I2C chips whose registers are not auto-incrementing bytes, for
+#: SMBus-only adapters (``hal/linux/i2c.py``): one pointer per 16-bit register, MSB first
+#: (LM75A [SF §4], TMP007 [SF §3]); a driver's ``SMBUS_LAYOUT`` attribute wins
+I2C_SMBUS_LAYOUTS: dict[str, str] = {"nxp,lm75a": "word", "ti,tmp007": "word"}
 
 
 def default_openers() -> Openers:
@@ -73,7 +78,9 @@ def _handle(h: LinuxHandles, board: BoardFile, dev: DeviceCfg, driver_cls: type)
     if kind == "i2c":
         port = next(p for p in board.i2c if p.name == dev.bus)
         assert dev.address is not None
-        return h.i2c_device(port.name, port.device, dev.address)
+        layout = (getattr(driver_cls, "SMBUS_LAYOUT", None)
+                  or I2C_SMBUS_LAYOUTS.get(dev.compatible, "byte"))
+        return h.i2c_device(port.name, port.device, dev.address, smbus_layout=layout)
     if kind == "spi":
         sp = next(p for p in board.spi if p.name == dev.bus)
         assert dev.cs is not None

@@ -52,8 +52,16 @@ class LinuxHandles:
             bus = self._i2c[path] = self._keep(self.openers.i2c(name, path))
         return bus
 
-    def i2c_device(self, bus_name: str, path: str, address: int) -> I2cDevice:
-        return I2cDevice(self.i2c_bus(bus_name, path), address)
+    def i2c_device(self, bus_name: str, path: str, address: int,
+                   smbus_layout: str | None = None) -> I2cDevice:
+        """The chip at ``address``; ``smbus_layout`` ("byte" / "word", see
+        ``hal.linux.i2c``) tells the bus how to reach it if the adapter is SMBus-only."""
+        bus = self.i2c_bus(bus_name, path)
+        if smbus_layout is not None:
+            setter = getattr(bus, "set_layout", None)
+            if setter is not None:  # fakes in tests may not care
+                setter(address, smbus_layout)
+        return I2cDevice(bus, address)
 
     def spi(self, name: str, path: str, mode: int, speed_hz: int) -> Any:
         return self._keep(self.openers.spi(name, path, mode=mode, max_speed_hz=speed_hz))

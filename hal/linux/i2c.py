@@ -15,7 +15,8 @@ ENXIO, EREMOTEIO       address or data not acknowledged     ``NackError`` (no re
 EIO                    generic failure, often a NACK        retried, then ``NackError``
 ETIMEDOUT              bus stuck (clock stretched too long) retried, then ``BusTimeoutError``
 EAGAIN                 arbitration lost / adapter busy      retried, then ``BusTimeoutError``
-ENOENT, ENODEV, EBADF  adapter vanished                     ``DeviceNotFoundError``
+ENOENT, ENODEV, EBADF  adapter vanished (i2c-stub: ENODEV   ``DeviceNotFoundError``
+                       for an address it does not emulate)
 other                  (EOPNOTSUPP, EINVAL, ...)            ``I2cAdapterError``
 =====================  ===================================  ==========================
 
@@ -23,19 +24,40 @@ Retries are bounded (``retries``, default 2: three attempts) and immediate: the 
 its own adapter timeout, so a retry is the only wait here, inside the kernel.
 
 SMBus-only adapters: an adapter without ``I2C_FUNC_I2C`` (``i2c-stub``, which the kernel VM
-test uses, and some SoC SMBus controllers) refuses ``I2C_RDWR``. For those (``smbus=None``
-picks it from ``I2C_FUNCS``) the register-access shapes map onto SMBus commands, which keep
-the repeated start: pointer write + read -> "I2C block read" (``read_i2c_block_data``, 32
-bytes per command, the register pointer advanced by the host per chunk), register write ->
-"I2C block write" / byte-data write, pointer-only write -> "send byte", 1-byte read ->
-"receive byte", empty write -> "quick". Anything else is an ``I2cAdapterError``.
+test uses, and PC-style SMBus host controllers) refuses ``I2C_RDWR``. For those
+(``smbus=None`` picks it from ``I2C_FUNCS``) the register-access shapes map onto SMBus
+commands, which keep the repeated start. Which commands depends on how the chip at that
+address lays out its registers, its *SMBus layout* (``SMBUS_LAYOUTS``, set per address with
+``layouts=`` or ``set_layout``; default ``"byte"``):
+
+``"byte"``  8-bit registers with an auto-incrementing pointer (BMP280, BNO055, BQ769x0):
+            pointer write + 1-byte read -> "read byte data", + longer read -> "I2C block
+            read" (``read_i2c_block_data``, 32 bytes per command, the pointer advanced by
+            the host per chunk); one data byte -> "write byte data", more -> "I2C block
+            write". The byte-data commands are what every SMBus adapter has, and the ones
+            i2c-stub's register banks (BNO055 PAGE_ID) follow.
+``"word"``  one pointer value per 16-bit register, sent MSB first (LM75A, TMP007): pointer
+            write + 2-byte read -> "read word data", pointer + 2 data bytes -> "write word
+            data", 1 byte either way -> byte data. SMBus puts a word's low byte first on the
+            wire, so the word is handed back as ``(low, high)``: the bytes in wire order,
+            which the chip's big-endian regmap turns into the value, as the kernel's
+            ``i2c_smbus_read_word_swapped`` does (drivers/hwmon/lm75.c).
+
+On a real chip both layouts put the same bytes on the wire for a 2-byte register read; the
+layout matters where the adapter lacks "I2C block read" (some SMBus host controllers have
+word commands only) and where the "chip" is emulated per SMBus command, as i2c-stub is: it
+keeps a 16-bit word per register, byte commands see its low byte, I2C block commands the low
+bytes of consecutive registers, so a 16-bit register image is only served by word commands.
+For every layout: pointer-only write -> "send byte", 1-byte plain read -> "receive byte",
+empty write -> "quick". Anything else (a plain multi-byte read such as the Honeywell HSC's,
+two chips in one transfer) has no SMBus command and is an ``I2cAdapterError``.
 """
 
 from __future__ import annotations
 
 import errno
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from hal.errors import BusTimeoutError, DeviceNotFoundError, HalError, NackError
@@ -59,10 +81,14 @@ I2C_FUNC_SMBUS_READ_BYTE = 0x00020000
 I2C_FUNC_SMBUS_WRITE_BYTE = 0x00040000
 I2C_FUNC_SMBUS_READ_BYTE_DATA = 0x00080000
 I2C_FUNC_SMBUS_WRITE_BYTE_DATA = 0x00100000
+I2C_FUNC_SMBUS_READ_WORD_DATA = 0x00200000
+I2C_FUNC_SMBUS_WRITE_WORD_DATA = 0x00400000
 I2C_FUNC_SMBUS_READ_I2C_BLOCK = 0x04000000
 I2C_FUNC_SMBUS_WRITE_I2C_BLOCK = 0x08000000
 #: data bytes per SMBus (I2C) block command (I2C_SMBUS_BLOCK_MAX)
 SMBUS_BLOCK_MAX = 32
+#: register layouts the SMBus fallback knows (see the module docstring)
+SMBUS_LAYOUTS = ("byte", "word")
 
 
 class I2cAdapterError(HalError):
@@ -90,14 +116,19 @@ class LinuxI2cBus:
 
     ``smbus_factory(path)`` opens the adapter (smbus2 ``SMBus`` by default) and
     ``msg_factory`` builds its messages (smbus2 ``i2c_msg``); tests pass fakes for both.
+    ``layouts`` maps a 7-bit address to its SMBus layout (used on SMBus-only adapters).
     """
 
     def __init__(self, name: str, device_path: str, retries: int = 2, *,
                  smbus: bool | None = None,
+                 layouts: Mapping[int, str] | None = None,
                  smbus_factory: Callable[[str], Any] | None = None,
                  msg_factory: Any = None) -> None:
         if retries < 0:
             raise ValueError("retries must be >= 0")
+        self.layouts: dict[int, str] = {}
+        for addr, layout in (layouts or {}).items():
+            self.set_layout(addr, layout)
         self.name = name
         self.device_path = device_path
         self.retries = int(retries)
@@ -127,6 +158,15 @@ class LinuxI2cBus:
 
     def __repr__(self) -> str:
         return f"LinuxI2cBus({self.name!r}, {self.device_path!r})"
+
+    def set_layout(self, addr: int, layout: str) -> None:
+        """Declare how the chip at ``addr`` lays out its registers (``SMBUS_LAYOUTS``)."""
+        if layout not in SMBUS_LAYOUTS:
+            raise ValueError(f"{self.name}: SMBus layout {layout!r} for 0x{addr:02X} is not "
+                             f"one of {SMBUS_LAYOUTS}")
+        if not 0 <= addr <= 0x7F:
+            raise ValueError(f"{self.name}: address 0x{addr:X} is not 7-bit")
+        self.layouts[int(addr)] = layout
 
     # hal.I2cBus --------------------------------------------------------------------------
     def transfer(self, msgs: list[I2cMsg]) -> list[bytes]:
@@ -178,9 +218,14 @@ class LinuxI2cBus:
             raise I2cAdapterError(f"{self.name}: SMBus cannot address two chips in one "
                                   "transfer")
         shape = tuple(m.read for m in msgs)
+        if self.layouts.get(addr) == "word" and (
+                (shape == (False, True) and len(msgs[0].data) == 1)
+                or (shape == (False,) and len(msgs[0].data) >= 2)):
+            return self._smbus_word(addr, msgs)
         if shape == (False, True) and len(msgs[0].data) == 1:
             reg, n = msgs[0].data[0], msgs[1].length
-            if n == 1 and not self.funcs & I2C_FUNC_SMBUS_READ_I2C_BLOCK:
+            if n == 1 and (self.funcs & I2C_FUNC_SMBUS_READ_BYTE_DATA
+                           or not self.funcs & I2C_FUNC_SMBUS_READ_I2C_BLOCK):
                 self._need(I2C_FUNC_SMBUS_READ_BYTE_DATA, "a byte-data read")
                 return [bytes([bus.read_byte_data(addr, reg) & 0xFF])]
             self._need(I2C_FUNC_SMBUS_READ_I2C_BLOCK, "an I2C block read")
@@ -197,7 +242,8 @@ class LinuxI2cBus:
             elif len(data) == 1:
                 self._need(I2C_FUNC_SMBUS_WRITE_BYTE, "a send-byte")
                 bus.write_byte(addr, data[0])
-            elif len(data) == 2 and not self.funcs & I2C_FUNC_SMBUS_WRITE_I2C_BLOCK:
+            elif len(data) == 2 and (self.funcs & I2C_FUNC_SMBUS_WRITE_BYTE_DATA
+                                     or not self.funcs & I2C_FUNC_SMBUS_WRITE_I2C_BLOCK):
                 self._need(I2C_FUNC_SMBUS_WRITE_BYTE_DATA, "a byte-data write")
                 bus.write_byte_data(addr, data[0], data[1])
             else:
@@ -214,6 +260,32 @@ class LinuxI2cBus:
                               f"do this transfer ({len(msgs)} messages, reads {shape}); it "
                               "needs plain I2C (I2C_RDWR)")
 
+    def _smbus_word(self, addr: int, msgs: list[I2cMsg]) -> list[bytes]:
+        """A 16-bit pointer register (``"word"`` layout): word or byte data commands."""
+        bus = self._bus
+        reg = msgs[0].data[0]
+        if len(msgs) == 2:
+            n = msgs[1].length
+            if n == 2:
+                self._need(I2C_FUNC_SMBUS_READ_WORD_DATA, "a word-data read")
+                return [(bus.read_word_data(addr, reg) & 0xFFFF).to_bytes(2, "little")]
+            if n == 1:
+                self._need(I2C_FUNC_SMBUS_READ_BYTE_DATA, "a byte-data read")
+                return [bytes([bus.read_byte_data(addr, reg) & 0xFF])]
+            raise I2cAdapterError(f"{self.name}: 0x{addr:02X} has 16-bit registers: a read "
+                                  f"of {n} bytes has no SMBus command")
+        payload = msgs[0].data[1:]
+        if len(payload) == 2:
+            self._need(I2C_FUNC_SMBUS_WRITE_WORD_DATA, "a word-data write")
+            bus.write_word_data(addr, reg, int.from_bytes(payload, "little"))
+        elif len(payload) == 1:
+            self._need(I2C_FUNC_SMBUS_WRITE_BYTE_DATA, "a byte-data write")
+            bus.write_byte_data(addr, reg, payload[0])
+        else:
+            raise I2cAdapterError(f"{self.name}: 0x{addr:02X} has 16-bit registers: a write "
+                                  f"of {len(payload)} bytes has no SMBus command")
+        return []
+
     def _map_error(self, code: int | None, msgs: list[I2cMsg]) -> HalError:
         name = _errno_name(code)
         self.errors[name] = self.errors.get(name, 0) + 1
@@ -225,7 +297,8 @@ class LinuxI2cBus:
             return BusTimeoutError(f"{where}: bus timeout ({name}) after "
                                    f"{self.retries + 1} attempts")
         if code in GONE_ERRNOS:
-            return DeviceNotFoundError(f"{where}: adapter gone ({name})")
+            return DeviceNotFoundError(f"{where}: no such device ({name}): adapter gone, "
+                                       "or no chip at this address")
         return I2cAdapterError(f"{where}: transfer failed ({name}: "
                                f"{os.strerror(code or 0)})")
 

@@ -64,6 +64,10 @@ class FakeI2c(Fake):
     def __init__(self, name, path) -> None:
         super().__init__("i2c", name, path)
         self.path = path
+        self.layouts: dict[int, str] = {}
+
+    def set_layout(self, addr: int, layout: str) -> None:
+        self.layouts[addr] = layout
 
     def transfer(self, msgs):
         return []
@@ -214,3 +218,42 @@ def test_loader_build_linux_uses_this_builder(monkeypatch) -> None:
         assert asm.extras["can_buses"]["nav"] is asm.nodes[0].bus
     finally:
         shutdown(asm)
+
+
+def test_i2c_chips_declare_their_smbus_layout() -> None:
+    """LM75A and TMP007 registers are 16-bit words behind a pointer, the others
+    auto-incrementing bytes: what an SMBus-only adapter needs to know (hal/linux/i2c.py)."""
+    asm = build("sama5d27_power")
+    try:
+        d = asm.nodes[0].devices
+        assert d["lm75a"].handle.bus.layouts == {0x48: "word"}
+        assert d["bq1"].handle.bus.layouts == {0x08: "byte"}
+    finally:
+        shutdown(asm)
+    asm = build("sama5d27_front")
+    try:
+        d = asm.nodes[0].devices
+        layouts = {n: dev.handle.bus.layouts[dev.handle.addr] for n, dev in d.items()
+                   if isinstance(dev.handle, I2cDevice)}
+        assert layouts == {"tmp007": "word", "bmp280": "byte"}
+    finally:
+        shutdown(asm)
+
+
+def test_linux_handles_pass_the_layout_to_a_real_bus() -> None:
+    from hal.linux.i2c import LinuxI2cBus
+
+    class Smb:
+        funcs = 0x0C000000
+
+        def close(self) -> None:
+            pass
+
+    h = LinuxHandles(openers=Openers(i2c=lambda name, path: LinuxI2cBus(
+        name, path, smbus_factory=lambda p: Smb())))
+    dev = h.i2c_device("aux", "/dev/i2c-0", 0x48, smbus_layout="word")
+    h.i2c_device("aux", "/dev/i2c-0", 0x76)  # no hint: the bus default ("byte")
+    assert dev.bus.layouts == {0x48: "word"} and dev.bus.smbus
+    with pytest.raises(ValueError, match="layout"):
+        h.i2c_device("aux", "/dev/i2c-0", 0x40, smbus_layout="nibble")
+    h.close_all()

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import can
@@ -140,7 +141,16 @@ def test_sigterm_stops_at_a_tick_boundary(virtual_board, tmp_path) -> None:
     try:
         board, _ = virtual_board
         out = tmp_path / "term"
-        timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGTERM))
+        def term_once_running() -> None:
+            # only after the run has put its own handler in (a fixed delay raced it on a
+            # loaded machine: the signal hit ``ignore`` and the run never stopped)
+            deadline = time.monotonic() + 120.0
+            while signal.getsignal(signal.SIGTERM) is ignore and time.monotonic() < deadline:
+                time.sleep(0.01)
+            time.sleep(0.3)  # some ticks first
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        timer = threading.Thread(target=term_once_running, daemon=True)
         timer.start()
         rc = main(["--backend", "linux", "--board", str(board), "--out", str(out), "--quiet"])
         timer.join()
