@@ -7,10 +7,10 @@ Run from the repository root::
 Writes ``bench-results/nav.json`` and prints the tables.  Sections:
 
 * ``paper_trajectory``: the paper's ~120-step Results trajectory (see
-  ``firmware.nav.paper_trajectory`` for how its text is turned into numbers), RMSE of the raw
+  ``harness.nav.paper_trajectory`` for how its text is turned into numbers), RMSE of the raw
   sensors, of the paper's hierarchical filter and of ours, averaged over ``--paper-seeds`` seeds,
   plus seed 0 and the paper's own figures.  RMSE is the true root-mean-square error.
-* ``full_run``: the seeded synthetic 1250 m run (``firmware.nav.synthetic_run``) with all sensors,
+* ``full_run``: the seeded synthetic 1250 m run (``harness.nav.synthetic_run``) with all sensors,
   without strips, with each sensor dropped in turn and a few fault cases, over ``--run-seeds``
   seeds.
 * ``step_cost_us``: per-step cost of ``PaperHierarchicalKF.step``, ``PoseEstimator.step`` and a
@@ -34,7 +34,7 @@ import numpy as np
 
 from firmware.nav.attitude import AttitudeAverager, quat_angle_rad
 from firmware.nav.paper_kf import PaperHierarchicalKF
-from firmware.nav.paper_trajectory import (
+from harness.nav.paper_trajectory import (
     PAPER_FIGURES,
     PaperTrajectoryConfig,
     paper_kf_config,
@@ -43,7 +43,7 @@ from firmware.nav.paper_trajectory import (
     rmse,
 )
 from firmware.nav.pose_ekf import PoseEstimator
-from firmware.nav.synthetic_run import (
+from harness.nav.synthetic_run import (
     SyntheticRunConfig,
     generate_run,
     paper_config_for,
@@ -373,8 +373,8 @@ def simulated_pod_section(duration_s: float) -> dict[str, Any]:
     """The full simulated pod (``hil-run``'s nominal scenario, every node, the real drivers
     on the device models, frames over the simulated CAN bus), with each position or
     acceleration sensor dead from power-on in turn."""
-    from firmware.cli.run import SimRun
-    from firmware.scenario import FaultCfg, load_scenario
+    from harness.run import SimRun
+    from harness.scenario import FaultCfg, load_scenario
 
     out: dict[str, Any] = {}
     for name, drops in SIM_DROPS.items():

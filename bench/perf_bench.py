@@ -31,7 +31,7 @@ timed unit tests). Sections of the JSON:
   of many small calls looks heavier than it is: read the shares, not the seconds.
 * ``memory``: peak RSS (``VmHWM``) of a fresh interpreter that runs the scenario once, and
   of one that only imports the code (the baseline the run adds to).
-* ``sweep``: ``firmware.cli.sweep.run_sweep`` over ``--sweep-seeds`` seeds of the scenario
+* ``sweep``: ``harness.sweep.run_sweep`` over ``--sweep-seeds`` seeds of the scenario
   cut to ``--sweep-duration`` s, with 1 and 2 worker processes: wall time, runs per wall
   second and simulated seconds per wall second.
 """
@@ -54,10 +54,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import firmware.cli.run as cli_run
-from firmware.cli.run import SimRun
+import harness.run as cli_run
+from harness.run import SimRun
 from firmware.runtime.scheduler import Scheduler
-from firmware.scenario import load_scenario
+from harness.scenario import load_scenario
 
 OUT_DIR = Path("bench-results")
 SCENARIO = "nominal"
@@ -286,7 +286,7 @@ def memory_section(duration_s: float | None) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- sweep
 
 def sweep_section(n_seeds: int, duration_s: float) -> dict[str, Any]:
-    from firmware.cli.sweep import run_sweep  # the CLI's sweep; imported only when measured
+    from harness.sweep import run_sweep  # the CLI's sweep; imported only when measured
 
     seeds = list(range(n_seeds))
     out: dict[str, Any] = {"scenario": SCENARIO, "seeds": seeds, "duration_s": duration_s}

@@ -8,7 +8,7 @@ frame the nodes put on the real bus is queued on the simulated wire (so the peer
 the bus statistics and log see the whole pod), and every frame a peer sends on the simulated
 wire is sent on the real bus.
 
-This module builds both ends; ``firmware/cli/hybrid.py`` runs the lockstep exchange.
+This module builds both ends; ``harness/hybrid.py`` runs the lockstep exchange.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import can
 from boards.loader import NODE_ORDER, mount_sim
 from drivers.registry import driver_classes
 from firmware.nodes import NODE_CLASSES
-from firmware.runtime.dictionary import MessageDictionary
+from bus.dictionary import MessageDictionary
 from firmware.runtime.node import Node, NodeContext
 from hal.i2c import I2cDevice
 from hal.remote import (

@@ -32,7 +32,7 @@ from boards.schema import BoardFile, BoardFileError, DeviceCfg, GpioCfg
 from drivers.base import DriverError
 from drivers.registry import driver_classes
 from firmware.nodes import NODE_CLASSES
-from firmware.runtime.dictionary import MessageDictionary
+from bus.dictionary import MessageDictionary
 from firmware.runtime.node import Node, NodeContext
 from hal.errors import DeviceNotFoundError, HalError
 from hal.linux.build import LinuxHandles, Openers

@@ -17,7 +17,7 @@ from typing import Any
 from boards.schema import BoardFile, BoardFileError, DeviceCfg, load_board_file
 from drivers.registry import driver_classes
 from firmware.nodes import NODE_CLASSES
-from firmware.runtime.dictionary import MessageDictionary
+from bus.dictionary import MessageDictionary
 from firmware.runtime.node import Node, NodeContext
 
 BOARD_DIR = Path(str(resources.files("boards")))

@@ -4,7 +4,7 @@
 #
 #   can-up.sh [IFACE [BITRATE [RESTART_MS]]]     defaults: can0 500000 100
 #
-# Classic CAN at the DBC's bitrate (firmware/dbc/pod.dbc: 500 kbit/s; a BeagleBone DCAN sits
+# Classic CAN at the DBC's bitrate (bus/pod.dbc: 500 kbit/s; a BeagleBone DCAN sits
 # on the bus, so no CAN FD). restart-ms makes the kernel restart the controller by itself
 # after bus-off; the runtime's restart policy (hal/linux/can.py) is the second line.
 # A vcan interface (development, VM tests) has no bit timing: it is only set up.

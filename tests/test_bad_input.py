@@ -164,7 +164,7 @@ def test_junit_into_a_missing_directory(tmp_path: Path,
 
 
 def test_every_fault_kind_has_a_params_schema() -> None:
-    from firmware.scenario import FAULT_KINDS, FAULT_PARAMS
+    from harness.scenario import FAULT_KINDS, FAULT_PARAMS
 
     assert set(FAULT_PARAMS) == set(FAULT_KINDS)
     for kind, schema in FAULT_PARAMS.items():

@@ -15,7 +15,7 @@ WALL_NODE = ("tick_cost_us_p50", "tick_cost_us_p99")
 
 
 def hil(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "firmware.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "harness.cli", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=600)
 
 

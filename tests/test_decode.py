@@ -15,8 +15,8 @@ from pathlib import Path
 import can
 import pytest
 
-from firmware.cli import decode
-from firmware.runtime.dictionary import MessageDictionary
+from harness import decode
+from bus.dictionary import MessageDictionary
 
 WALL_START = 1_700_000_000.0  # a real start time in the header, as a run writes it
 
@@ -199,10 +199,10 @@ def test_hil_run_decode_dispatch(blf, tmp_path: Path) -> None:
     path, frames = blf
     out = tmp_path / "cli.csv"
     t0 = time.monotonic()
-    r = subprocess.run([sys.executable, "-m", "firmware.cli", "decode", str(path), "--out",
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "decode", str(path), "--out",
                         str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert len(_read(out)[1]) == len(frames) and time.monotonic() - t0 < 60
-    r = subprocess.run([sys.executable, "-m", "firmware.cli", "decode", "--bogus"],
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "decode", "--bogus"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr

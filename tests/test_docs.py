@@ -371,11 +371,11 @@ def test_checker_rules(tmp_path: Path) -> None:
     nowhere = f"docs/nowhere_at_all{_MD}"
     f = tmp_path / f"x{_MD}"
     f.write_text(f"a `boards/bbb_nav.toml` b `runs/<UTC time>-<scenario>` c `/dev/i2c-1` "
-                 f"`<out>.partial` `{nowhere}` `firmware/cli/run.py:83` "
+                 f"`<out>.partial` `{nowhere}` `harness/run.py:83` "
                  f"`hil-run --board boards/<file>.toml` `tests/test_docs.py::test_checker_rules`"
                  f"\n```\n`docs/in_a_fence{_MD}`\n```\n")
     toks = [t for _, t in path_candidates(f)]
-    assert toks == ["boards/bbb_nav.toml", nowhere, "firmware/cli/run.py", "tests/test_docs.py"]
+    assert toks == ["boards/bbb_nav.toml", nowhere, "harness/run.py", "tests/test_docs.py"]
     assert [exists_in_repo(t, design.parent) for t in toks] == [True, False, True, True]
     assert exists_in_repo("boards/*.toml", REPO) and not exists_in_repo("boards/*.nope", REPO)
     assert [b.rsplit(": ", 1)[1] for b in missing_markdown_names(f)] == \

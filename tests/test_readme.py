@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from firmware.scenario import load_scenario
+from harness.scenario import load_scenario
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 

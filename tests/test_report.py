@@ -18,12 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from firmware.cli import report
-from firmware.cli.progress import ProgressBar
-from firmware.cli.run import RunResult, SimRun
-from firmware.cli.rundir import write_npz, write_run_dir
-from firmware.cli.telemetry import POSE_FIELDS, SLOW_FIELDS
-from firmware.scenario import load_scenario
+from harness import report
+from harness.progress import ProgressBar
+from harness.run import RunResult, SimRun
+from harness.rundir import write_npz, write_run_dir
+from harness.telemetry import POSE_FIELDS, SLOW_FIELDS
+from harness.scenario import load_scenario
 
 #: long enough for the launch (2 s) and the first ICC windows (the ring fills at ~7 s)
 DURATION_S = 9.0
@@ -277,8 +277,8 @@ def test_a_plot_failing_midway_keeps_the_data_and_leaves_no_half_report(
 def test_no_matplotlib_keeps_the_data(result: RunResult, tmp_path: Path,
                                       monkeypatch: pytest.MonkeyPatch,
                                       caplog: pytest.LogCaptureFixture) -> None:
-    monkeypatch.setitem(sys.modules, "firmware.cli.report", None)  # import fails
-    monkeypatch.delattr("firmware.cli.report", raising=False)
+    monkeypatch.setitem(sys.modules, "harness.report", None)  # import fails
+    monkeypatch.delattr("harness.report", raising=False)
     out = tmp_path / "run"
     with caplog.at_level(logging.WARNING):
         write_run_dir(out, result)

@@ -17,14 +17,14 @@ import can
 import pytest
 
 from firmware import cli
-from firmware.cli.rundir import RunDir
+from harness.rundir import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _start(out: Path, *extra: str) -> subprocess.Popen:
     # SIGINT must not be inherited as ignored (a background job in a script ignores it)
-    return subprocess.Popen([sys.executable, "-m", "firmware.cli", "--scenario", "nominal",
+    return subprocess.Popen([sys.executable, "-m", "harness.cli", "--scenario", "nominal",
                              "--out", str(out), "--quiet", *extra], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
@@ -114,7 +114,7 @@ def test_streams_are_flushed_on_wall_time_between_simulated_seconds(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A slow run (hybrid mode, a loaded machine) still reaches the disk every 0.5 s of
     wall time, not only every simulated second."""
-    from firmware.cli import rundir
+    from harness import rundir
 
     wall = _FakeWall()
     monkeypatch.setattr(rundir.time, "monotonic", wall)
@@ -136,7 +136,7 @@ def test_streams_are_flushed_on_wall_time_between_simulated_seconds(
 
 def test_internal_error_exit_3_keeps_the_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                              capsys: pytest.CaptureFixture[str]) -> None:
-    from firmware.cli.telemetry import Telemetry
+    from harness.telemetry import Telemetry
 
     real = Telemetry.sample
 
@@ -161,7 +161,7 @@ def test_internal_error_exit_3_keeps_the_run(tmp_path: Path, monkeypatch: pytest
 
 def test_internal_error_before_the_run_dir_exit_3(monkeypatch: pytest.MonkeyPatch,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    import firmware.cli.run as run
+    import harness.run as run
 
     def broken(_args, _argv=None):
         raise KeyError("boom")
@@ -183,7 +183,7 @@ def test_expectations_verdict_provenance_and_junit(tmp_path: Path) -> None:
                   "expect:\n  min_can_frames: 100000000\n  emergency: false\n")
     out, junit = tmp_path / "o", tmp_path / "ci" / "junit.xml"
     junit.parent.mkdir()
-    r = subprocess.run([sys.executable, "-m", "firmware.cli", "--scenario", str(sc), "--out",
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "--scenario", str(sc), "--out",
                         str(out), "--quiet", "--junit", str(junit)], cwd=ROOT,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 1, r.stderr
@@ -204,7 +204,7 @@ def test_expectations_verdict_provenance_and_junit(tmp_path: Path) -> None:
 
     copied = (out / "scenario.yaml").read_bytes()
     assert hashlib.sha256(copied).hexdigest() == p["scenario_sha256"]
-    from firmware.scenario import load_scenario
+    from harness.scenario import load_scenario
 
     assert load_scenario(str(out / "scenario.yaml")) == load_scenario(str(sc))
     suite = ET.parse(junit).getroot().find("testsuite")
@@ -227,7 +227,7 @@ def test_help_documents_the_exit_codes(capsys: pytest.CaptureFixture[str]) -> No
 def test_sigint_ignored_by_the_parent_stays_ignored() -> None:
     """``hil-run ... &`` in a script inherits SIGINT as ignored: the run does not take it
     over (POSIX shells rely on that)."""
-    from firmware.cli.run import StopRequest
+    from harness.run import StopRequest
 
     old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:

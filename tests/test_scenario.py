@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from firmware.scenario import ScenarioError, builtin_names, load_scenario
+from harness.scenario import ScenarioError, builtin_names, load_scenario
 
 
 def test_builtin_nominal_by_name() -> None:

@@ -12,15 +12,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from firmware.cli.run import InputError
-from firmware.cli.sweep import (
+from harness.run import InputError
+from harness.sweep import (
     HOST_DEPENDENT_KEYS,
     aggregate,
     run_seeds,
     run_sweep,
     strip_host_dependent,
 )
-from firmware.scenario import load_scenario
+from harness.scenario import load_scenario
 
 # heartbeat loss on the pad: a real fault, detected and braked for, in 2.5 s of sim time
 HB_PAD = """\
@@ -37,7 +37,7 @@ expect:
 
 
 def hil(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "firmware.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "harness.cli", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=600)
 
 

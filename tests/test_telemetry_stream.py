@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from boards.loader import build_sim
-from firmware.cli.run import SimRun
-from firmware.cli.telemetry import (
+from harness.run import SimRun
+from harness.telemetry import (
     ACTUATOR_FIELDS,
     BUS_FIELDS,
     ENV_FIELDS,
@@ -27,9 +27,9 @@ from firmware.cli.telemetry import (
     legend,
     write_legend,
 )
-from firmware.runtime.dictionary import MessageDictionary
+from bus.dictionary import MessageDictionary
 from firmware.runtime.scheduler import Scheduler
-from firmware.scenario import load_scenario
+from harness.scenario import load_scenario
 from firmware.vehicle.state_machine import PodState
 
 DURATION_NS = 2_500_000_000  # the smoke scenario: boot, arm, the pod on the pad

@@ -8,13 +8,14 @@ scheduler decides which are due.
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import can
 
-from firmware.runtime.dictionary import MessageDictionary, RxCounters
+from bus.dictionary import MessageDictionary, RxCounters
 from firmware.runtime.stats import NodeStats
 from firmware.runtime.topics import Topics
 from hal.clock import Clock
@@ -42,6 +43,8 @@ class NodeContext:
     devices: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
     log: logging.Logger | None = None
+    #: device name -> poll rate in Hz, from the board file's ``poll_hz`` of each device
+    device_rates: dict[str, float] = field(default_factory=dict)
 
 
 class Node:
@@ -65,6 +68,8 @@ class Node:
         self.stats = NodeStats()
         self.tx_errors = 0
         self.tx_frames = 0
+        #: values ``send`` had to saturate to a signal's DBC range, per "MESSAGE.signal"
+        self.tx_saturations: Counter[str] = Counter()
         self.state = 0
         self._outbox: list[can.Message] = []
         self._handlers: dict[str, Callable[[dict[str, Any], int], None]] = {}

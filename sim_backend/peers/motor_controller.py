@@ -52,15 +52,14 @@ import can
 import cantools
 from cantools.database.can import Database, Message
 
-from hal.can_codec import MessageCodec
+from bus.codec import MessageCodec
+from bus.dictionary import DBC_PATH
 from hal.errors import HalError
 from sim_backend.can_bus import SimCanBus, SimCanNetwork
 from sim_backend.peers.inverter import AveragedInverter
 from sim_backend.peers.lim import LinearInductionMotor
 from sim_backend.world import World
 
-#: the one message dictionary, read as a data file (sim_backend never imports firmware)
-DBC_PATH = Path(__file__).resolve().parents[2] / "firmware" / "dbc" / "pod.dbc"
 
 STATE_OFF = 0  # no DC link
 STATE_READY = 1  # DC link up, not driving

@@ -8,7 +8,7 @@ import can
 import cantools
 import pytest
 
-from firmware.runtime.dictionary import MessageDictionary, RxCounters
+from bus.dictionary import MessageDictionary, RxCounters
 from sim_backend.can_timing import worst_case_bits
 
 D = MessageDictionary()

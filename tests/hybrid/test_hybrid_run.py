@@ -16,7 +16,7 @@ NODES = ("front", "nav", "power", "rear", "vehicle")
 
 
 def hil(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "firmware.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "harness.cli", *args], capture_output=True,
                           text=True, timeout=900)
 
 

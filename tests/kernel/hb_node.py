@@ -21,7 +21,7 @@ import sys
 import time
 from typing import Any
 
-from firmware.runtime.dictionary import MessageDictionary
+from bus.dictionary import MessageDictionary
 from firmware.runtime.heartbeat import HeartbeatMonitor
 from firmware.runtime.node import Node, NodeContext, Task
 from firmware.runtime.scheduler import Scheduler

@@ -1,4 +1,4 @@
-"""The black box of ``hil-run --backend linux`` on real SocketCAN (``firmware/cli/blackbox.py``).
+"""The black box of ``hil-run --backend linux`` on real SocketCAN (``boards/blackbox.py``).
 
 * a front board on a vcan runs as its own process; a peer socket sends it frames (one an
   ``EMCY_VEHICLE``) and receives its frames; the link goes down under it (bus-off, the
@@ -24,8 +24,8 @@ from typing import Any
 
 import can
 
-from firmware.cli.blackbox import can_files, read_events, read_frames
-from firmware.runtime.dictionary import MessageDictionary
+from boards.blackbox import can_files, read_events, read_frames
+from bus.dictionary import MessageDictionary
 from hal.linux.can import LinuxCanBus, link_info
 
 ROOT = Path(__file__).resolve().parent.parent.parent

@@ -31,7 +31,7 @@ from typing import Any
 import can
 import pytest
 
-from firmware.runtime.dictionary import MessageDictionary, RxCounters
+from bus.dictionary import MessageDictionary, RxCounters
 from hal.errors import BusOffError
 from hal.linux.can import CanBusOffError, LinuxCanBus, link_info
 

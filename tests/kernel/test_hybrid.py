@@ -6,7 +6,7 @@ through the kernel. The run must exit 0 with the scenario's expectations met (th
 launches, reaches its speed, brakes and stops short of the track end, no emergency, no node
 crash, every listed frame seen on the bus).
 
-The scenario is ``firmware/scenarios/short_run.yaml`` (17 s simulated) unless
+The scenario is ``harness/scenarios/short_run.yaml`` (17 s simulated) unless
 ``POD_KERNEL_HYBRID_SCENARIO`` names another; ``POD_KERNEL_TEST_OUT`` (set by
 ``kernel_test/guest.sh``) keeps the run directory on the host.
 """

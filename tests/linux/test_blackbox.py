@@ -1,4 +1,4 @@
-"""The black box of ``hil-run --backend linux`` (``firmware/cli/blackbox.py``): frames both
+"""The black box of ``hil-run --backend linux`` (``boards/blackbox.py``): frames both
 ways and fault events on disk, the size bound, the one-second flush (also across a kill -9),
 and a black box that cannot write never stopping the node.
 
@@ -25,13 +25,13 @@ import pytest
 
 from boards import linux_build
 from drivers.base import Driver
-from firmware.cli import blackbox as bbmod
-from firmware.cli import linux as cli_linux
-from firmware.cli import main
-from firmware.cli.blackbox import BlackBox, TapBus, can_files, read_events, read_frames
+from boards import blackbox as bbmod
+from boards import main as cli_linux
+from harness.cli import main
+from boards.blackbox import BlackBox, TapBus, can_files, read_events, read_frames
 from firmware.nodes.front import FrontModule
 from firmware.nodes.health_watch import HealthWatch, watch_task
-from firmware.runtime.dictionary import MessageDictionary
+from bus.dictionary import MessageDictionary
 from firmware.runtime.heartbeat import HeartbeatMonitor
 from firmware.runtime.node import Node, NodeContext, Task
 from firmware.runtime.scheduler import Scheduler
@@ -384,7 +384,7 @@ def test_on_disk_within_a_second_of_loop_time_and_fsynced(tmp_path, monkeypatch)
 KILL_SCRIPT = """
 import sys
 from boards import linux_build
-from firmware.cli import main
+from harness.cli import main
 from firmware.nodes.front import FrontModule
 from hal.linux.build import Openers
 from hal.linux.can import LinuxCanBus

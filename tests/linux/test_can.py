@@ -12,7 +12,7 @@ from collections.abc import Iterator
 import can
 import pytest
 
-from firmware.runtime.dictionary import MessageDictionary, load_database
+from bus.dictionary import MessageDictionary, load_database
 from firmware.runtime.node import Node, NodeContext
 from hal.errors import BusOffError, DeviceNotFoundError
 from hal.linux.can import (

@@ -18,8 +18,8 @@ import can
 import pytest
 
 from boards import linux_build
-from firmware.cli import linux as cli_linux
-from firmware.cli import main
+from boards import main as cli_linux
+from harness.cli import main
 from hal.linux.build import Openers
 from hal.linux.can import LinuxCanBus
 from hal.linux.watchdog import NotifyListener
@@ -38,7 +38,7 @@ def blackbox_root(tmp_path: Path, monkeypatch) -> Path:
 
 
 def hil(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "firmware.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "harness.cli", *args], capture_output=True,
                           text=True, cwd=ROOT, timeout=120)
 
 
@@ -118,7 +118,7 @@ def test_a_board_runs_for_its_duration(virtual_board, notify, tmp_path, capsys,
     assert s["blackbox"]["frames"] == front["tx_frames"] and s["blackbox"]["errors"]["can"] == 0
     assert (blackbox_root / "test_front" / "can.log").stat().st_size > 0
     # the frames went out on the bus
-    from firmware.runtime.dictionary import MessageDictionary
+    from bus.dictionary import MessageDictionary
 
     d = MessageDictionary()
     names = {d.by_id[m.arbitration_id].name for m in frames(peer)}

@@ -13,8 +13,8 @@ import pytest
 
 from boards.loader import BOARD_DIR
 from boards.schema import load_board_file
-from firmware.cli.linux import BLACKBOX_ROOT, exit_status
-from firmware.runtime.dictionary import MessageDictionary
+from boards.main import BLACKBOX_ROOT, exit_status
+from bus.dictionary import MessageDictionary
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
@@ -47,7 +47,7 @@ def test_unit_settings(board: str) -> None:
     assert bf.can[0].bitrate == bitrate and bf.can[0].channel == "can0"
     assert s["ExecStartPre"] == f"+/opt/pod/deploy/can-up.sh can0 {bitrate} 100"
     assert s["ExecStart"].startswith(
-        f"/opt/pod/.venv/bin/hil-run --backend linux --board /opt/pod/boards/{board}.toml")
+        f"/opt/pod/.venv/bin/pod-board --board /opt/pod/boards/{board}.toml")
     # the black box in a directory systemd creates for the pod user (ProtectSystem=strict
     # leaves only the state directories writable)
     argv = s["ExecStart"].split()
@@ -69,7 +69,7 @@ def test_unit_settings(board: str) -> None:
 
 def _stubbed_units(tmp_path: Path) -> list[Path]:
     root = tmp_path / "root"
-    for exe in ("opt/pod/.venv/bin/hil-run", "opt/pod/deploy/can-up.sh"):
+    for exe in ("opt/pod/.venv/bin/pod-board", "opt/pod/deploy/can-up.sh"):
         p = root / exe
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_text("#!/bin/sh\nexit 0\n")

@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from firmware.runtime.dictionary import MessageDictionary
+from bus.dictionary import MessageDictionary
 from firmware.runtime.node import Node, NodeContext, Task
 from firmware.runtime.scheduler import Scheduler
 from hal.linux.clock import MonotonicClock

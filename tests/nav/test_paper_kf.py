@@ -16,13 +16,13 @@ from firmware.nav.attitude import (
     quat_to_euler,
 )
 from firmware.nav.paper_kf import PaperHierarchicalKF
-from firmware.nav.paper_trajectory import (
+from harness.nav.paper_trajectory import (
     PaperTrajectoryConfig,
     paper_kf_config,
     paper_trajectory,
     rmse,
 )
-from firmware.nav.synthetic_run import SyntheticRunConfig, generate_run, paper_config_for
+from harness.nav.synthetic_run import SyntheticRunConfig, generate_run, paper_config_for
 from firmware.nav.types import REASON_INNOVATION, REASON_NO_POSITION, NavInputs, PaperKFConfig
 
 

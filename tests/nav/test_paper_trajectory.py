@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from firmware.nav.paper_kf import PaperHierarchicalKF
-from firmware.nav.paper_trajectory import (
+from harness.nav.paper_trajectory import (
     PAPER_FIGURES,
     PaperTrajectoryConfig,
     accel_truth,

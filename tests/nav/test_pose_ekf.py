@@ -10,7 +10,7 @@ import pytest
 from scipy.stats import chi2
 
 from firmware.nav.paper_kf import PaperHierarchicalKF
-from firmware.nav.paper_trajectory import (
+from harness.nav.paper_trajectory import (
     PaperTrajectoryConfig,
     paper_kf_config,
     paper_trajectory,
@@ -18,7 +18,7 @@ from firmware.nav.paper_trajectory import (
     rmse,
 )
 from firmware.nav.pose_ekf import N_STATES, PoseEstimator
-from firmware.nav.synthetic_run import (
+from harness.nav.synthetic_run import (
     SyntheticRunConfig,
     generate_run,
     paper_config_for,

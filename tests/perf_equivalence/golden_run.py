@@ -38,9 +38,9 @@ def run_digest(scenario: str = SCENARIO, duration_s: float = DURATION_S,
                seed: int = SEED) -> dict[str, Any]:
     import numpy as np
 
-    from firmware.cli.run import SimRun
-    from firmware.cli.rundir import frame_digest_line
-    from firmware.scenario import load_scenario
+    from harness.run import SimRun
+    from harness.rundir import frame_digest_line
+    from harness.scenario import load_scenario
 
     sc = load_scenario(scenario).model_copy(update={"duration_s": duration_s, "seed": seed})
     result = SimRun(sc).run()

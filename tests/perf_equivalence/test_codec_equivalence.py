@@ -1,4 +1,4 @@
-"""The precompiled codec (hal.can_codec) gives cantools' strict encode and decode exactly:
+"""The precompiled codec (bus.codec) gives cantools' strict encode and decode exactly:
 same bytes, same values and types, same errors, over every message of the pod DBC."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import cantools
 import pytest
 from cantools.database.can import Message
 
-from firmware.runtime.dictionary import MessageDictionary, load_database
-from hal.can_codec import MessageCodec
+from bus.dictionary import MessageDictionary, load_database
+from bus.codec import MessageCodec
 
 DB = load_database()
 MESSAGES = list(DB.messages)

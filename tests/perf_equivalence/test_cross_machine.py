@@ -48,8 +48,8 @@ def another_cpu(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
 
 
 def _raw_telemetry_sha(scenario: str, duration_s: float, seed: int) -> str:
-    from firmware.cli.run import SimRun
-    from firmware.scenario import load_scenario
+    from harness.run import SimRun
+    from harness.scenario import load_scenario
 
     sc = load_scenario(scenario).model_copy(update={"duration_s": duration_s, "seed": seed})
     tel = SimRun(sc).run().telemetry

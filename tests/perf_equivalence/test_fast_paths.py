@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 
 from drivers.optoncdt1700 import FrameParser, Ild1700Stats
-from firmware.runtime.dictionary import MessageDictionary, RxCounters, load_database
+from bus.dictionary import MessageDictionary, RxCounters, load_database
 from firmware.runtime.node import Node, NodeContext, Task
 from firmware.runtime.scheduler import Scheduler
-from hal.can_codec import MessageCodec, _Fallback
+from bus.codec import MessageCodec, _Fallback
 from hal.i2c import I2cDevice, I2cMsg
 from hal.regmap import crc8
 from sim_backend.battery.ocv import OcvTable
@@ -75,7 +75,7 @@ def test_generated_codec_is_its_table_loop(message) -> None:  # type: ignore[no-
 
 
 def test_generated_code_is_shared_only_by_identical_layouts() -> None:
-    from hal.can_codec import _compiled
+    from bus.codec import _compiled
 
     enc = (("s", 2, 0.5, 0.0, None, None, None, 0, 0xFF, 0, 255),)
     dec_pos = (("s", 2, -0.5, 0.0, 0, 0xFF, 0),)

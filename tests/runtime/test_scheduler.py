@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from firmware.runtime.dictionary import MessageDictionary
+from bus.dictionary import MessageDictionary
 from firmware.runtime.node import Node, NodeContext, Task
 from firmware.runtime.scheduler import RateTableError, Scheduler
 

@@ -14,8 +14,8 @@ from typing import Any
 
 import pytest
 
-from firmware.cli.run import SimRun
-from firmware.scenario import load_scenario
+from harness.run import SimRun
+from harness.scenario import load_scenario
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import pytest
 
-from firmware.scenario import FAULT_KINDS, builtin_names, load_scenario
+from harness.scenario import FAULT_KINDS, builtin_names, load_scenario
 
 EMERGENCY_STOP = "emergency stop"
 DEGRADED = "degraded but completed"

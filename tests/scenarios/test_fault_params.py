@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 
 from boards.loader import build_sim
-from firmware.cli import main
-from firmware.scenario import FAULT_KINDS, load_scenario
+from harness.cli import main
+from harness.scenario import FAULT_KINDS, load_scenario
 from sim_backend.faults import FaultTargetError, prepare
 
 

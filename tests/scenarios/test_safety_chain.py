@@ -66,7 +66,7 @@ def test_nominal_every_sensor_on_the_bus_and_fresh(nominal) -> None:
 
 
 def test_nominal_frame_rates_match_the_dictionary(nominal) -> None:
-    from firmware.runtime.dictionary import MessageDictionary
+    from bus.dictionary import MessageDictionary
 
     d = MessageDictionary()
     counts = nominal.frame_counts

@@ -53,7 +53,7 @@ def test_no_way_out_of_emergency_but_the_latch() -> None:
 
 
 def test_state_values_match_the_dbc() -> None:
-    from firmware.runtime.dictionary import MessageDictionary
+    from bus.dictionary import MessageDictionary
 
     choices = MessageDictionary().choices("VC_STATE", "state")
     assert {v: k for k, v in choices.items()} == {s.name.lower(): int(s) for s in PodState}

@@ -2,7 +2,7 @@
 
 Reads a BLF (or any format ``can.LogReader`` knows by its suffix: .asc, .csv, .log, .trc,
 .mf4 ...) with python-can and decodes every frame with the DBC (the project's
-``firmware/dbc/pod.dbc`` by default, loaded as the runtime loads it). One row per frame:
+``bus/pod.dbc`` by default, loaded as the runtime loads it). One row per frame:
 
     t_s, id, name, <MESSAGE>.<signal> ...
 
@@ -71,7 +71,7 @@ def _default_out(log: Path) -> Path:
 
 
 def _load_dbc(path: str | None) -> Any:
-    from firmware.runtime.dictionary import load_database
+    from bus.dictionary import load_database
 
     try:
         return load_database(Path(path) if path else None)

@@ -483,7 +483,7 @@ class Telemetry:
                 "max_error_pct": round(self.soc_max_err, 4)}
 
     def estimation(self) -> dict[str, Any]:
-        from firmware.cli.summary import estimation_errors
+        from harness.summary import estimation_errors
 
         return estimation_errors(self.rows)
 

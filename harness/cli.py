@@ -1,8 +1,8 @@
 """``hil-run``: run the pod on the simulated backend, or one board on Linux.
 
 ``hil-run sweep ...`` runs one scenario over many seeds in parallel processes
-(``firmware.cli.sweep``); ``hil-run decode LOG`` exports a CAN log's DBC signals to CSV
-(``firmware.cli.decode``); every other command line is the single run.
+(``harness.sweep``); ``hil-run decode LOG`` exports a CAN log's DBC signals to CSV
+(``harness.decode``); every other command line is the single run.
 
 The only firmware module that may reach a backend, and only through the board loader.
 Bad input (a flag, a scenario or board file) gets one clear line and exit status 2, and
@@ -88,7 +88,7 @@ def build_sweep_parser() -> argparse.ArgumentParser:
 
 def _internal_error(exc: BaseException, saved: object = None) -> int:
     """One line on stderr; the traceback in the run directory (``saved``) or a temp file."""
-    from firmware.scenario import bounded
+    from harness.scenario import bounded
 
     path = saved
     if path is None:
@@ -107,7 +107,7 @@ def _internal_error(exc: BaseException, saved: object = None) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "decode":
-        from firmware.cli.decode import main as decode_main
+        from harness.decode import main as decode_main
 
         return decode_main(argv[1:])
     sweep = bool(argv) and argv[0] == "sweep"
@@ -116,16 +116,16 @@ def main(argv: list[str] | None = None) -> int:
     quiet_level = logging.ERROR if sweep else logging.WARNING
     logging.basicConfig(level=logging.DEBUG if args.verbose else quiet_level,
                         format="%(levelname)s %(name)s: %(message)s")
-    from firmware.cli.run import InputError, InternalError, run_from_args
+    from harness.run import InputError, InternalError, run_from_args
 
     try:
         if sweep:
-            from firmware.cli.sweep import sweep_from_args
+            from harness.sweep import sweep_from_args
 
             return sweep_from_args(args)
         return run_from_args(args, argv)
     except InputError as exc:
-        from firmware.scenario import bounded
+        from harness.scenario import bounded
 
         print(f"hil-run: error: {bounded(str(exc))}", file=sys.stderr)
         return EXIT_INPUT

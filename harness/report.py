@@ -28,11 +28,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from firmware.cli.telemetry import NODE_STATUS_NAMES
+from harness.telemetry import NODE_STATUS_NAMES
 from firmware.vehicle.state_machine import PodState
 
 if TYPE_CHECKING:
-    from firmware.cli.run import RunResult
+    from harness.run import RunResult
 
 #: every plot: file name -> caption
 PLOTS = {

@@ -4,7 +4,7 @@ Receive is hardened: an unknown identifier, a wrong length, or a payload cantool
 decode (or that lies outside a signal's range) is counted by reason and dropped, never
 raised into node logic.
 
-Encode and decode go through ``hal.can_codec.MessageCodec``: the layouts cantools reads
+Encode and decode go through ``bus.codec.MessageCodec``: the layouts cantools reads
 from the DBC, precompiled once per message, with cantools' strict semantics (pinned by
 ``tests/perf_equivalence/test_codec_equivalence.py``).
 """
@@ -21,9 +21,9 @@ import can
 import cantools
 from cantools.database.can import Database, Message
 
-from hal.can_codec import MessageCodec
+from bus.codec import MessageCodec
 
-DBC_PATH = Path(str(resources.files("firmware") / "dbc" / "pod.dbc"))
+DBC_PATH = Path(str(resources.files("bus") / "pod.dbc"))
 
 
 def load_database(path: Path | None = None) -> Database:

@@ -7,13 +7,13 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from firmware.scenario import Scenario
+from harness.scenario import Scenario
 
 #: the pod counts as standing still at or below this speed (truth, m/s)
 STANDSTILL_MPS = 0.05
 
 if TYPE_CHECKING:
-    from firmware.cli.telemetry import Telemetry
+    from harness.telemetry import Telemetry
 
 
 def estimation_errors(rows: list[tuple[float, ...]]) -> dict[str, Any]:

@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from boards.schema import BoardFileError
-from firmware.cli.run import InputError, SimRun
-from firmware.scenario import Scenario, ScenarioError, load_scenario
+from harness.run import InputError, SimRun
+from harness.scenario import Scenario, ScenarioError, load_scenario
 
 log = logging.getLogger("hil-run.sweep")
 

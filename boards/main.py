@@ -1,4 +1,8 @@
-"""``hil-run --backend linux --board FILE``: one board's node(s) on the Linux backends.
+"""The board entry point: one board's node(s) on the Linux backends.
+
+What the systemd unit runs (``pod-board --board FILE``; ``hil-run --backend linux --board
+FILE`` delegates here with the same flags). It carries neither the report nor the sweeps and
+imports no matplotlib (an import contract).
 
 Builds the board through the board loader (``boards.loader.build_linux``), sets the nodes
 up, tells systemd READY=1, and runs the scheduler on the monotonic clock until
@@ -16,7 +20,7 @@ block as in the sim run, plus CAN, clock, watchdog and black-box figures) is wri
 atomically into DIR at exit; DIR may already exist (a restarted service overwrites its last
 summary).
 
-Black box (``firmware.cli.blackbox``): the frames the node(s) receive and send and the
+Black box (``boards.blackbox``): the frames the node(s) receive and send and the
 runtime's fault events go to ``--blackbox DIR`` (default ``/var/lib/pod/blackbox/<board>``,
 ``none`` for off), at most ``--blackbox-max-mb`` (default 64 MiB), flushed and fsynced every
 0.5 s of the loop's clock. A black box that cannot write is logged once and counted; the
@@ -39,6 +43,10 @@ BLACKBOX_ROOT = Path("/var/lib/pod/blackbox")
 BLACKBOX_MAX_MB = 64.0
 #: below this a bound holds too few frames to be of use (and too few files to rotate)
 BLACKBOX_MIN_MB = 0.01
+
+
+class BoardInputError(Exception):
+    """Bad input for a board run (a flag, the board file, missing hardware): one line, exit 2."""
 
 
 class _StopLoop(BaseException):
@@ -97,13 +105,11 @@ def exit_status(crashed: bool, stopped_by: str) -> int:
 def blackbox_options(args: argparse.Namespace, board: str) -> tuple[Path | None, int]:
     """(directory or None for off, size bound in bytes) from ``--blackbox`` and
     ``--blackbox-max-mb``; ``board`` names the default directory."""
-    from firmware.cli.run import InputError
-
     value = getattr(args, "blackbox", None)
     mb = getattr(args, "blackbox_max_mb", None)
     mb = BLACKBOX_MAX_MB if mb is None else mb
     if not (math.isfinite(mb) and mb >= BLACKBOX_MIN_MB):
-        raise InputError(f"--blackbox-max-mb {mb:g}: must be at least {BLACKBOX_MIN_MB:g}")
+        raise BoardInputError(f"--blackbox-max-mb {mb:g}: must be at least {BLACKBOX_MIN_MB:g}")
     if value is not None and value.strip().lower() == "none":
         return None, 0
     directory = BLACKBOX_ROOT / board if value is None else Path(value)
@@ -121,7 +127,7 @@ def _boot_id() -> str | None:
 def open_blackbox(asm: Any, directory: Path, max_bytes: int) -> Any:
     """The board's black box, open, its ``start`` event written and the nodes' buses tapped
     (before the nodes' ``setup``)."""
-    from firmware.cli.blackbox import BlackBox
+    from boards.blackbox import BlackBox
     from hal.linux.fsync import BackgroundFsync
 
     board = asm.boards[0]
@@ -149,28 +155,27 @@ def write_summary(out: Path, summary: dict[str, Any]) -> Path:
 def run_linux(args: argparse.Namespace) -> int:
     from boards.loader import build_linux
     from boards.schema import BoardFileError
-    from firmware.cli.run import InputError
     from firmware.runtime.scheduler import RateTableError, Scheduler
     from hal.errors import DeviceNotFoundError, HalError
     from hal.linux.watchdog import SystemdNotifier
 
     duration = getattr(args, "duration", None)
     if duration is not None and not (duration > 0 and math.isfinite(duration)):
-        raise InputError(f"--duration {duration}: must be a positive number of seconds")
+        raise BoardInputError(f"--duration {duration}: must be a positive number of seconds")
     out = Path(args.out) if getattr(args, "out", None) else None
     if out is not None and out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+        raise BoardInputError(f"--out {out}: exists and is not a directory")
     quiet = bool(getattr(args, "quiet", False))
     blackbox_options(args, "board")  # bad values fail before any hardware is opened
 
     try:
         asm = build_linux(args.board)
     except BoardFileError as exc:
-        raise InputError(str(exc)) from None
+        raise BoardInputError(str(exc)) from None
     except DeviceNotFoundError as exc:
-        raise InputError(str(exc)) from None
+        raise BoardInputError(str(exc)) from None
     except HalError as exc:
-        raise InputError(f"hardware error: {exc}") from None
+        raise BoardInputError(f"hardware error: {exc}") from None
 
     handles = asm.extras.get("handles")
     bb_dir, bb_bytes = blackbox_options(args, asm.boards[0].board)
@@ -208,7 +213,7 @@ def run_linux(args: argparse.Namespace) -> int:
                 node.setup()
             sched = Scheduler(asm.clock, asm.nodes, cost_ns=time.perf_counter_ns)
         except RateTableError as exc:
-            raise InputError(str(exc)) from None
+            raise BoardInputError(str(exc)) from None
 
         def check_stop(_t_ns: int) -> None:
             if "by" in stop:
@@ -275,3 +280,44 @@ def run_linux(args: argparse.Namespace) -> int:
     for name, why in summary["crashed"].items():
         print(f"hil-run: node {name} crashed: {why}")
     return status
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no traceback
+        self.exit(2, f"pod-board: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="pod-board", description="Run one board's node(s) on its devices "
+                "(the systemd unit's command).")
+    p.add_argument("--board", required=True, help="board file")
+    p.add_argument("--duration", type=float, help="seconds to run (default: until stopped)")
+    p.add_argument("--out", help="directory for summary.json at exit")
+    p.add_argument("--blackbox", metavar="DIR",
+                   help="CAN frames and fault events are kept here (default "
+                        "/var/lib/pod/blackbox/<board>; 'none': off)")
+    p.add_argument("--blackbox-max-mb", type=float, metavar="MB",
+                   help="size bound of the black box in MiB (default 64)")
+    p.add_argument("--quiet", action="store_true", help="no summary table")
+    p.add_argument("-v", "--verbose", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    import logging
+    import sys
+
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return run_linux(args)
+    except BoardInputError as exc:
+        print(f"pod-board: error: {str(exc)[:800]}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 128 + signal.SIGINT
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -22,7 +22,7 @@ from typing import Any
 LIBRARIES = ("numpy", "python-can", "cantools", "pydantic", "PyYAML", "filterpy", "matplotlib",
              "smbus2", "pyserial", "msgpack")
 _GIT_TIMEOUT_S = 5.0
-_ROOT = Path(__file__).resolve().parents[2]
+_ROOT = Path(__file__).resolve().parents[1]
 
 
 def _version(dist: str) -> str | None:

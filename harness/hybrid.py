@@ -22,8 +22,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from firmware.cli.summary import build_summary, evaluate_expectations, failed_lines, node_report
-from firmware.scenario import Scenario
+from harness.summary import build_summary, evaluate_expectations, failed_lines, node_report
+from harness.scenario import Scenario
 from hal.errors import HalError
 
 log = logging.getLogger("hil-run.hybrid")
@@ -147,7 +147,7 @@ class HybridRun:
 
     def run(self) -> Any:
         from boards.hybrid_build import build_hybrid_host
-        from firmware.cli.run import FaultInjector, InputError, RunResult
+        from harness.run import FaultInjector, InputError, RunResult
 
         sc = self.scenario
         refused = sorted({f.kind for f in sc.faults} & SIM_CAN_FAULTS)
@@ -200,7 +200,7 @@ class HybridRun:
                              "gateway_frames_to_real": gateway.to_real,
                              "gateway_errors": gateway.real_errors,
                              "device_calls": {n.name: n.io_calls for n in procs}}
-        from firmware.cli.run import mark_run_end
+        from harness.run import mark_run_end
 
         stopped_by = getattr(self.should_stop, "by", None) if self.t_stop_ns is not None \
             else None
@@ -309,7 +309,7 @@ class PoseTelemetry:
                           *self._pose, self._state))
 
     def estimation(self) -> dict[str, Any]:
-        from firmware.cli.summary import estimation_errors
+        from harness.summary import estimation_errors
 
         return estimation_errors(self.rows)
 

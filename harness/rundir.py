@@ -32,9 +32,9 @@ import can
 import numpy as np
 
 if TYPE_CHECKING:
-    from firmware.cli.run import RunResult
-    from firmware.cli.telemetry import Telemetry
-    from firmware.scenario import Scenario
+    from harness.run import RunResult
+    from harness.telemetry import Telemetry
+    from harness.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -137,7 +137,7 @@ class RunDir:
         self._blf.start_timestamp = 0.0
         self._telemetry = telemetry
         if telemetry is not None:
-            from firmware.cli.telemetry import write_legend
+            from harness.telemetry import write_legend
 
             telemetry.open_stream(self.path / "telemetry.csv")
             write_legend(self.path / "telemetry_legend.json")
@@ -240,7 +240,7 @@ class RunDir:
 def _write_report(run_dir: Path, result: RunResult, table: np.ndarray | None) -> None:
     """Plots and report.html; on any failure, a warning and no half-drawn report."""
     try:
-        from firmware.cli import report  # matplotlib is the optional ``report`` extra
+        from harness import report  # matplotlib is the optional ``report`` extra
 
         report.write_report(run_dir, report.report_data(result, table))
     except Exception as exc:  # noqa: BLE001 - the report must never cost the run its data

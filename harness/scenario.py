@@ -2,7 +2,7 @@
 
 A scenario names the run (duration, seed, track), what goes wrong and when (``faults``),
 and what must be true at the end (``expect``). Built-in scenarios live in
-``firmware/scenarios`` and are found by name; anything else is a path.
+``harness/scenarios`` and are found by name; anything else is a path.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ FAULT_KINDS = (
     "motor_controller_silent",
 )
 NODE_NAMES = ("nav", "front", "rear", "vehicle", "power")
-SCENARIO_DIR = Path(str(resources.files("firmware") / "scenarios"))
+SCENARIO_DIR = Path(str(resources.files("harness") / "scenarios"))
 #: a scenario file larger than this is refused unread (no scenario needs more)
 MAX_FILE_BYTES = 256 * 1024
 #: an error line never grows past this, whatever the file holds (a YAML alias bomb)

@@ -1,9 +1,9 @@
 """One run of the pod: build through the board loader, schedule, inject, summarise.
 
 The run directory is opened (``<out>.partial``) before the first tick and streamed into
-(``firmware.cli.rundir``). SIGINT and SIGTERM stop the run at a tick boundary: everything so
+(``harness.rundir``). SIGINT and SIGTERM stop the run at a tick boundary: everything so
 far is written, summary.json says ``completed: false`` and ``stopped_by``, and the exit
-status is 130 or 143. Exit statuses: ``firmware.cli.EXIT_*``.
+status is 130 or 143. Exit statuses: ``harness.cli.EXIT_*``.
 """
 
 from __future__ import annotations
@@ -25,19 +25,19 @@ import can
 
 from boards.loader import build_sim
 from boards.schema import BoardFileError
-from firmware.cli import provenance
-from firmware.cli.progress import ProgressBar
-from firmware.cli.rundir import RunDir, RunDirError
-from firmware.cli.summary import (
+from harness import provenance
+from harness.progress import ProgressBar
+from harness.rundir import RunDir, RunDirError
+from harness.summary import (
     build_summary,
     evaluate_expectations,
     failed_lines,
     node_report,
     print_summary,
 )
-from firmware.cli.telemetry import Telemetry
+from harness.telemetry import Telemetry
 from firmware.runtime.scheduler import Scheduler
-from firmware.scenario import Scenario, ScenarioError, bounded, builtin_names, load_scenario
+from harness.scenario import Scenario, ScenarioError, bounded, builtin_names, load_scenario
 
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 
@@ -139,9 +139,12 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
                              "in its board file")
         if not args.board:
             raise InputError("--backend linux needs --board FILE")
-        from firmware.cli.linux import run_linux
+        from boards.main import BoardInputError, run_linux
 
-        return run_linux(args)
+        try:
+            return run_linux(args)
+        except BoardInputError as exc:
+            raise InputError(str(exc)) from None
     if args.board:
         raise InputError("--board is for --backend linux; the sim backend runs all five boards")
     scenario = _resolve_scenario(args)
@@ -165,7 +168,7 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
     with StopRequest() as stop:
         try:
             if can_spec:
-                from firmware.cli.hybrid import HybridRun
+                from harness.hybrid import HybridRun
 
                 plan = SimRun(scenario)
                 result = HybridRun(scenario, can_spec, plan.node_params(), plan.world_config(),
