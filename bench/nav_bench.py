@@ -34,6 +34,8 @@ import numpy as np
 
 from firmware.nav.attitude import AttitudeAverager, quat_angle_rad
 from firmware.nav.paper_kf import PaperHierarchicalKF
+from firmware.nav.pose_ekf import PoseEstimator
+from firmware.nav.types import NavInputs, PoseEstimate
 from harness.nav.paper_trajectory import (
     PAPER_FIGURES,
     PaperTrajectoryConfig,
@@ -42,14 +44,12 @@ from harness.nav.paper_trajectory import (
     pose_config,
     rmse,
 )
-from firmware.nav.pose_ekf import PoseEstimator
 from harness.nav.synthetic_run import (
     SyntheticRunConfig,
     generate_run,
     paper_config_for,
     pose_config_for,
 )
-from firmware.nav.types import NavInputs, PoseEstimate
 
 OUT_DIR = Path("bench-results")
 QUANTITIES = (

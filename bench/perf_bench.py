@@ -55,8 +55,8 @@ from pathlib import Path
 from typing import Any
 
 import harness.run as cli_run
-from harness.run import SimRun
 from firmware.runtime.scheduler import Scheduler
+from harness.run import SimRun
 from harness.scenario import load_scenario
 
 OUT_DIR = Path("bench-results")

@@ -20,9 +20,9 @@ from typing import Any
 import can
 
 from boards.loader import NODE_ORDER, mount_sim
+from bus.dictionary import MessageDictionary
 from drivers.registry import driver_classes
 from firmware.nodes import NODE_CLASSES
-from bus.dictionary import MessageDictionary
 from firmware.runtime.node import Node, NodeContext
 from hal.i2c import I2cDevice
 from hal.remote import (

@@ -29,10 +29,10 @@ from typing import Any
 
 from boards.loader import Assembly
 from boards.schema import BoardFile, BoardFileError, DeviceCfg, GpioCfg
+from bus.dictionary import MessageDictionary
 from drivers.base import DriverError
 from drivers.registry import driver_classes
 from firmware.nodes import NODE_CLASSES
-from bus.dictionary import MessageDictionary
 from firmware.runtime.node import Node, NodeContext
 from hal.errors import DeviceNotFoundError, HalError
 from hal.linux.build import LinuxHandles, Openers

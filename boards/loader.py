@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from boards.schema import BoardFile, BoardFileError, DeviceCfg, load_board_file
+from bus.dictionary import MessageDictionary
 from drivers.registry import driver_classes
 from firmware.nodes import NODE_CLASSES
-from bus.dictionary import MessageDictionary
 from firmware.runtime.node import Node, NodeContext
 
 BOARD_DIR = Path(str(resources.files("boards")))

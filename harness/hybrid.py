@@ -22,9 +22,9 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from harness.summary import build_summary, evaluate_expectations, failed_lines, node_report
-from harness.scenario import Scenario
 from hal.errors import HalError
+from harness.scenario import Scenario
+from harness.summary import build_summary, evaluate_expectations, failed_lines, node_report
 
 log = logging.getLogger("hil-run.hybrid")
 

@@ -28,8 +28,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from harness.telemetry import NODE_STATUS_NAMES
 from firmware.vehicle.state_machine import PodState
+from harness.telemetry import NODE_STATUS_NAMES
 
 if TYPE_CHECKING:
     from harness.run import RunResult

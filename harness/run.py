@@ -25,9 +25,11 @@ import can
 
 from boards.loader import build_sim
 from boards.schema import BoardFileError
+from firmware.runtime.scheduler import Scheduler
 from harness import provenance
 from harness.progress import ProgressBar
 from harness.rundir import RunDir, RunDirError
+from harness.scenario import Scenario, ScenarioError, bounded, builtin_names, load_scenario
 from harness.summary import (
     build_summary,
     evaluate_expectations,
@@ -36,8 +38,6 @@ from harness.summary import (
     print_summary,
 )
 from harness.telemetry import Telemetry
-from firmware.runtime.scheduler import Scheduler
-from harness.scenario import Scenario, ScenarioError, bounded, builtin_names, load_scenario
 
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 

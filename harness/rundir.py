@@ -33,8 +33,8 @@ import numpy as np
 
 if TYPE_CHECKING:
     from harness.run import RunResult
-    from harness.telemetry import Telemetry
     from harness.scenario import Scenario
+    from harness.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import can
 import pytest
 
-from harness import decode
 from bus.dictionary import MessageDictionary
+from harness import decode
 
 WALL_START = 1_700_000_000.0  # a real start time in the header, as a run writes it
 

@@ -22,8 +22,8 @@ from harness import report
 from harness.progress import ProgressBar
 from harness.run import RunResult, SimRun
 from harness.rundir import write_npz, write_run_dir
-from harness.telemetry import POSE_FIELDS, SLOW_FIELDS
 from harness.scenario import load_scenario
+from harness.telemetry import POSE_FIELDS, SLOW_FIELDS
 
 #: long enough for the launch (2 s) and the first ICC windows (the ring fills at ~7 s)
 DURATION_S = 9.0

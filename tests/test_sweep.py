@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from harness.run import InputError
+from harness.scenario import load_scenario
 from harness.sweep import (
     HOST_DEPENDENT_KEYS,
     aggregate,
@@ -20,7 +21,6 @@ from harness.sweep import (
     run_sweep,
     strip_host_dependent,
 )
-from harness.scenario import load_scenario
 
 # heartbeat loss on the pad: a real fault, detected and braked for, in 2.5 s of sim time
 HB_PAD = """\

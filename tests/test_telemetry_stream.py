@@ -14,7 +14,11 @@ import numpy as np
 import pytest
 
 from boards.loader import build_sim
+from bus.dictionary import MessageDictionary
+from firmware.runtime.scheduler import Scheduler
+from firmware.vehicle.state_machine import PodState
 from harness.run import SimRun
+from harness.scenario import load_scenario
 from harness.telemetry import (
     ACTUATOR_FIELDS,
     BUS_FIELDS,
@@ -27,10 +31,6 @@ from harness.telemetry import (
     legend,
     write_legend,
 )
-from bus.dictionary import MessageDictionary
-from firmware.runtime.scheduler import Scheduler
-from harness.scenario import load_scenario
-from firmware.vehicle.state_machine import PodState
 
 DURATION_NS = 2_500_000_000  # the smoke scenario: boot, arm, the pod on the pad
 FLUSH_NS = 500_000_000

@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import math
 from functools import cache
-from pathlib import Path
 from typing import Any
 
 import can
@@ -59,7 +58,6 @@ from sim_backend.can_bus import SimCanBus, SimCanNetwork
 from sim_backend.peers.inverter import AveragedInverter
 from sim_backend.peers.lim import LinearInductionMotor
 from sim_backend.world import World
-
 
 STATE_OFF = 0  # no DC link
 STATE_READY = 1  # DC link up, not driving

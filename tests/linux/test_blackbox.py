@@ -23,15 +23,14 @@ from pathlib import Path
 import can
 import pytest
 
-from boards import linux_build
-from drivers.base import Driver
 from boards import blackbox as bbmod
+from boards import linux_build
 from boards import main as cli_linux
-from harness.cli import main
 from boards.blackbox import BlackBox, TapBus, can_files, read_events, read_frames
+from bus.dictionary import MessageDictionary
+from drivers.base import Driver
 from firmware.nodes.front import FrontModule
 from firmware.nodes.health_watch import HealthWatch, watch_task
-from bus.dictionary import MessageDictionary
 from firmware.runtime.heartbeat import HeartbeatMonitor
 from firmware.runtime.node import Node, NodeContext, Task
 from firmware.runtime.scheduler import Scheduler
@@ -41,6 +40,7 @@ from hal.linux.can import CanRestartPolicy, LinuxCanBus
 from hal.linux.clock import MonotonicClock
 from hal.linux.fsync import BackgroundFsync, InlineFsync
 from hal.linux.watchdog import SystemdNotifier
+from harness.cli import main
 from tests.linux.test_can import FakeInner  # the python-can bus the CAN tests script
 
 ROOT = Path(__file__).resolve().parents[2]

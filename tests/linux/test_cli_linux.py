@@ -19,10 +19,10 @@ import pytest
 
 from boards import linux_build
 from boards import main as cli_linux
-from harness.cli import main
 from hal.linux.build import Openers
 from hal.linux.can import LinuxCanBus
 from hal.linux.watchdog import NotifyListener
+from harness.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 _chan = itertools.count()

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from boards.loader import BOARD_DIR
-from boards.schema import load_board_file
 from boards.main import BLACKBOX_ROOT, exit_status
+from boards.schema import load_board_file
 from bus.dictionary import MessageDictionary
 
 ROOT = Path(__file__).resolve().parents[2]

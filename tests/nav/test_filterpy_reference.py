@@ -10,15 +10,15 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from firmware.nav.paper_kf import PaperHierarchicalKF
-from harness.nav.paper_trajectory import PaperTrajectoryConfig, paper_kf_config, paper_trajectory
 from firmware.nav.pose_ekf import N_STATES, PoseEstimator
+from firmware.nav.types import NavInputs
+from harness.nav.paper_trajectory import PaperTrajectoryConfig, paper_kf_config, paper_trajectory
 from harness.nav.synthetic_run import (
     SyntheticRunConfig,
     generate_run,
     paper_config_for,
     pose_config_for,
 )
-from firmware.nav.types import NavInputs
 
 RTOL = 1e-9
 

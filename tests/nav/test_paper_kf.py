@@ -16,6 +16,7 @@ from firmware.nav.attitude import (
     quat_to_euler,
 )
 from firmware.nav.paper_kf import PaperHierarchicalKF
+from firmware.nav.types import REASON_INNOVATION, REASON_NO_POSITION, NavInputs, PaperKFConfig
 from harness.nav.paper_trajectory import (
     PaperTrajectoryConfig,
     paper_kf_config,
@@ -23,7 +24,6 @@ from harness.nav.paper_trajectory import (
     rmse,
 )
 from harness.nav.synthetic_run import SyntheticRunConfig, generate_run, paper_config_for
-from firmware.nav.types import REASON_INNOVATION, REASON_NO_POSITION, NavInputs, PaperKFConfig
 
 
 def _run(kf: PaperHierarchicalKF, inputs: list[NavInputs]):

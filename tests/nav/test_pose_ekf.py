@@ -10,6 +10,13 @@ import pytest
 from scipy.stats import chi2
 
 from firmware.nav.paper_kf import PaperHierarchicalKF
+from firmware.nav.pose_ekf import N_STATES, PoseEstimator
+from firmware.nav.types import (
+    REASON_INNOVATION,
+    REASON_NO_POSITION,
+    NavInputs,
+    PoseEstimatorConfig,
+)
 from harness.nav.paper_trajectory import (
     PaperTrajectoryConfig,
     paper_kf_config,
@@ -17,18 +24,11 @@ from harness.nav.paper_trajectory import (
     pose_config,
     rmse,
 )
-from firmware.nav.pose_ekf import N_STATES, PoseEstimator
 from harness.nav.synthetic_run import (
     SyntheticRunConfig,
     generate_run,
     paper_config_for,
     pose_config_for,
-)
-from firmware.nav.types import (
-    REASON_INNOVATION,
-    REASON_NO_POSITION,
-    NavInputs,
-    PoseEstimatorConfig,
 )
 
 # a shorter run (~15 s) keeps the suite fast

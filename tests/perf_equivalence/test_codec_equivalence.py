@@ -10,8 +10,8 @@ import cantools
 import pytest
 from cantools.database.can import Message
 
-from bus.dictionary import MessageDictionary, load_database
 from bus.codec import MessageCodec
+from bus.dictionary import MessageDictionary, load_database
 
 DB = load_database()
 MESSAGES = list(DB.messages)

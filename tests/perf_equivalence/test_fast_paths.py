@@ -20,11 +20,11 @@ import can
 import numpy as np
 import pytest
 
-from drivers.optoncdt1700 import FrameParser, Ild1700Stats
+from bus.codec import MessageCodec, _Fallback
 from bus.dictionary import MessageDictionary, RxCounters, load_database
+from drivers.optoncdt1700 import FrameParser, Ild1700Stats
 from firmware.runtime.node import Node, NodeContext, Task
 from firmware.runtime.scheduler import Scheduler
-from bus.codec import MessageCodec, _Fallback
 from hal.i2c import I2cDevice, I2cMsg
 from hal.regmap import crc8
 from sim_backend.battery.ocv import OcvTable
