@@ -101,6 +101,17 @@ class MessageCodec:
                 pass
         return self.message.encode(signals, scaling=True, strict=True)
 
+    def try_encode(self, signals: dict[str, Any]) -> bytes | None:
+        """The compiled fast path alone: the payload ``encode`` would give, or None where the
+        fast path declines (then ``encode`` decides, with cantools' strict errors). What the
+        saturating ``MessageDictionary.encode`` tries first."""
+        if self.fast and type(signals) is dict and len(signals) == len(self._enc):
+            try:
+                return self._encode_fast(signals)
+            except (_Fallback, KeyError, ValueError, OverflowError, TypeError):
+                pass
+        return None
+
     def _encode_loop(self, signals: dict[str, Any]) -> bytes:
         """The table-driven encode the compiled one is generated from (its reference)."""
         word = 0

@@ -1,5 +1,9 @@
 """The message dictionary: one DBC file, read by cantools, used by every node, peer and test.
 
+Transmit saturates: ``encode(name, signals, saturations)`` clamps a value outside its
+signal's DBC range to the limit and counts it (``bus.saturate``); NaN or a value that is
+not a number raises ``SignalValueError`` (the sender drops that frame and counts it).
+
 Receive is hardened: an unknown identifier, a wrong length, or a payload cantools cannot
 decode (or that lies outside a signal's range) is counted by reason and dropped, never
 raised into node logic.
@@ -22,11 +26,16 @@ import cantools
 from cantools.database.can import Database, Message
 
 from bus.codec import MessageCodec
+from bus.saturate import Saturator, SignalValueError
+
+__all__ = ["DBC_PATH", "MessageDictionary", "RxCounters", "SignalValueError", "load_database"]
 
 DBC_PATH = Path(str(resources.files("bus") / "pod.dbc"))
 
 
 def load_database(path: Path | None = None) -> Database:
+    """The DBC at ``path`` (default: the pod's), loaded strictly (overlapping signals or
+    bad ranges are errors)."""
     db = cantools.database.load_file(str(path or DBC_PATH), strict=True)
     assert isinstance(db, Database)
     return db
@@ -34,6 +43,8 @@ def load_database(path: Path | None = None) -> Database:
 
 @dataclass
 class RxCounters:
+    """What one receiver's decode saw: frames, accepted, filtered, dropped by reason."""
+
     frames: int = 0
     accepted: int = 0
     #: valid frames this node does not subscribe to (acceptance filter, not an error)
@@ -46,7 +57,8 @@ class RxCounters:
 
 
 class MessageDictionary:
-    """Encode/decode by message name with strict range checks."""
+    """Encode by message name, saturating to the DBC ranges; decode by identifier, with
+    every signal range-checked (a bad frame is counted and dropped)."""
 
     def __init__(self, db: Database | None = None) -> None:
         self.db = db if db is not None else load_database()
@@ -65,6 +77,8 @@ class MessageDictionary:
         self._tx: dict[str, tuple[MessageCodec, int, bool, int]] = {
             m.name: (self._codecs[m.name], m.frame_id, m.is_extended_frame, m.length)
             for m in self.db.messages}
+        #: per name: the saturation table, used only when the fast path declines
+        self._saturators: dict[str, Saturator] = {m.name: Saturator(m) for m in self.db.messages}
         for m in self.db.messages:
             limits = []
             for sig in m.signals:
@@ -80,13 +94,23 @@ class MessageDictionary:
         self._decoded: dict[tuple[int, bytes], dict[str, Any] | str] = {}
 
     def message(self, name: str) -> Message:
+        """The cantools message of that name (``KeyError`` if the DBC has none)."""
         return self.by_name[name]
 
-    def encode(self, name: str, signals: dict[str, Any]) -> can.Message:
-        """Encode with strict range checking (cantools raises on an out-of-range value)."""
+    def encode(self, name: str, signals: dict[str, Any],
+               saturations: Counter[str] | None = None) -> can.Message:
+        """The frame of ``signals``, each value outside its DBC range clamped to the limit
+        (then rounded to the signal's scale) and counted in ``saturations["NAME.signal"]``.
+
+        Raises ``SignalValueError`` for NaN, a non-number or a bad choice, cantools'
+        ``EncodeError`` for a missing or unknown signal, ``KeyError`` for an unknown
+        message: the frame is not made."""
         codec, frame_id, extended, length = self._tx[name]
+        data = codec.try_encode(signals)  # in range: the compiled path, nothing else
+        if data is None:
+            data = codec.encode(self._saturators[name].saturate(signals, saturations))
         return can.Message(arbitration_id=frame_id, is_extended_id=extended,
-                           data=codec.encode(signals), dlc=length)
+                           data=data, dlc=length)
 
     def decode(self, msg: can.Message, counters: RxCounters | None = None,
                wanted: frozenset[int] | None = None) -> tuple[str, dict[str, Any]] | None:
@@ -149,10 +173,12 @@ class MessageDictionary:
         return None
 
     def choices(self, message: str, signal: str) -> dict[int, str]:
+        """The value table of a signal: code -> label."""
         sig = self.by_name[message].get_signal_by_name(signal)
         return {int(k): str(v) for k, v in (sig.choices or {}).items()}
 
     def code(self, message: str, signal: str, label: str) -> int:
+        """The code of a choice label (``KeyError`` if the signal has no such choice)."""
         for k, v in self.choices(message, signal).items():
             if v == label:
                 return k

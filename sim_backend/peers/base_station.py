@@ -16,8 +16,11 @@ Each BASE_CMD is an event frame; ``repeat`` (default 1) sends it that many times
 Telemetry: ``frames`` (deque of the received ``can.Message`` objects, wire timestamps, at most
 ``max_frames``; drained every ``record_period_ms``),
 ``counts`` (frames per message name, unknown IDs as ``0x...``), ``latest(name)`` (the
-decoded signals of the last frame of that message, decoded on request), ``sent`` (what it
-sent: ``(t_ns, command)``).
+decoded signals of the last frame of that message, decoded on request by the pod's
+dictionary: None if it is malformed), ``sent`` (what it sent: ``(t_ns, command)``).
+
+The base station acts on no frame (the DBC names it the receiver of none): it is a bus
+monitor, like the black box, recording every frame without subscribing to any.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from typing import Any
 import can
 
 from sim_backend.can_bus import SimCanNetwork
-from sim_backend.peers.motor_controller import PeerPort
+from sim_backend.peers.port import PeerPort
 from sim_backend.world import World
 
 EMCY_PERIOD_NS = 100_000_000  # DBC GenMsgCycleTime of EMCY_* frames
@@ -57,10 +60,9 @@ class BaseStation:
         self.port = PeerPort(network, "base")
         if schedule is None:
             schedule = [(0.5, "arm"), (float(p.get("launch_at_s", 2.0)), "launch")]
-        self.choices = {str(v): int(k) for k, v in
-                        self.port.by_name["BASE_CMD"].signals[0].choices.items()}
-        self.emcy_reasons = {str(v): int(k) for k, v in
-                             self.port.by_name["EMCY_BASE"].signals[0].choices.items()}
+        d = self.port.dict
+        self.choices = {v: k for k, v in d.choices("BASE_CMD", "command").items()}
+        self.emcy_reasons = {v: k for k, v in d.choices("EMCY_BASE", "reason").items()}
         self.schedule = _entries(schedule)
         for _, cmd in self.schedule:
             if cmd not in self.choices and cmd not in ("estop", "estop_clear"):
@@ -82,7 +84,7 @@ class BaseStation:
         self.frames: deque[can.Message] = deque(maxlen=int(p.get("max_frames", 500_000)))
         self._id_counts: dict[int, int] = {}
         self._last: dict[int, can.Message] = {}
-        self._names = {m.frame_id: m.name for m in self.port.db.messages}
+        self._names = {m.frame_id: m.name for m in d.db.messages}
         #: telemetry is drained in batches (frames keep their wire timestamps)
         self.record_period_ns = int(float(p.get("record_period_ms", 10.0)) * 1e6)
         self._next_record_ns = 0
@@ -137,15 +139,13 @@ class BaseStation:
                         for aid, n in self._id_counts.items()})
 
     def latest(self, name: str) -> dict[str, Any] | None:
-        m = self.port.by_name[name]
-        got = self._last.get(m.frame_id)
+        got = self._last.get(self.port.dict.message(name).frame_id)
         if got is None:
             return None
-        try:
-            sig = m.decode(bytes(got.data), decode_choices=False)
-        except Exception:  # noqa: BLE001 - telemetry never raises on a bad frame
+        decoded = self.port.dict.decode(got)  # hardened: a malformed frame gives None
+        if decoded is None:
             return None
-        return {"t_s": got.timestamp, **sig}  # type: ignore[dict-item]
+        return {"t_s": got.timestamp, **decoded[1]}
 
     def shutdown(self) -> None:
         """Release the CAN controller (end of a run)."""

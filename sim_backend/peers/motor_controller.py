@@ -5,11 +5,11 @@ The ECU is a physics component stepped every world sub-step (1 ms, its control l
 1. it brings the simulated CAN wire up to the sub-step time (``PeerPort.sync``), so frames sent
    by the nodes are seen when their last bit is on the wire, and its own replies leave at the
    sub-step time (not at the end of the firmware's 10 ms tick);
-2. it reads ``VC_MOTOR_CMD`` (mode 0 off / 1 torque / 2 speed, ``torque_cmd_nm``,
+2. it subscribes to ``VC_MOTOR_CMD`` (mode 0 off / 1 torque / 2 speed, ``torque_cmd_nm``,
    ``speed_cmd_mps``, ``enable``) and ``VC_MC_POLL``; every other frame is ignored. Frames are
-   decoded defensively: a wrong length, an extended or remote frame on our IDs, a payload
-   cantools cannot decode or a signal outside its DBC range is counted in ``bad_frames`` and
-   dropped, never raised;
+   decoded by the pod's dictionary (``PeerPort.receive``): a wrong length, an extended or
+   remote frame on our IDs, a payload cantools cannot decode or a signal outside its DBC
+   range is counted in ``bad_frames`` and dropped, never raised;
 3. it answers each poll with ``MC_STATUS`` on the first 1 ms step at least ``reply_delay_ns``
    (ECU processing, default 0.2 ms) after the poll's reception; ``MC_POWER`` and ``HB_MC`` go
    out at 10 Hz (DBC cycle times);
@@ -32,8 +32,9 @@ MC_STATUS fields
     * r_eff (the same r_eff as the vehicle controller's ``thrust_radius_m``). ``position_m``:
     the ECU's own displacement, integrated from its speed sensing with a scale error
     (``position_scale_error``, plus a seeded random part of sigma ``position_scale_sigma``,
-    both 0 by default), clamped to the DBC range 0..3276.75 m. ``state``: ``STATE_*`` below;
-    ``fault``: ``FAULT_*`` below. ``HB_MC.health`` bits: ``HEALTH_*`` below.
+    both 0 by default); the dictionary saturates it to the DBC range 0..3276.75 m, as every
+    value the ECU sends (each saturation counted in ``port.tx_saturations``). ``state``:
+    ``STATE_*`` below; ``fault``: ``FAULT_*`` below. ``HB_MC.health`` bits: ``HEALTH_*`` below.
 
 Faults (``inject``): ``silent`` (the ECU stops: no frames at all, no thrust -- the scenario
 ``motor_controller_silent``), ``stuck_thrust`` (the thrust freezes at its present value and the
@@ -44,19 +45,14 @@ frames go out with a wrong length). ``on=False`` clears each.
 from __future__ import annotations
 
 import math
-from functools import cache
 from typing import Any
 
 import can
-import cantools
-from cantools.database.can import Database, Message
 
-from bus.codec import MessageCodec
-from bus.dictionary import DBC_PATH
-from hal.errors import HalError
-from sim_backend.can_bus import SimCanBus, SimCanNetwork
+from sim_backend.can_bus import SimCanNetwork
 from sim_backend.peers.inverter import AveragedInverter
 from sim_backend.peers.lim import LinearInductionMotor
+from sim_backend.peers.port import PeerPort
 from sim_backend.world import World
 
 STATE_OFF = 0  # no DC link
@@ -96,103 +92,6 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
-@cache
-def pod_database() -> Database:
-    """The pod's DBC, loaded once (strict: overlapping signals or bad ranges are errors)."""
-    db = cantools.database.load_file(str(DBC_PATH), strict=True)
-    assert isinstance(db, Database)
-    return db
-
-
-class PeerPort:
-    """A simulated peer's CAN controller with the message dictionary.
-
-    ``sync(t)`` advances the shared wire to ``t`` (idempotent: the clock's own CAN hook does the
-    same at the end of each advance); ``send`` encodes with cantools ``strict=True`` and never
-    raises (a bus-off or refused frame is counted); ``frames()`` yields the frames that have
-    arrived; ``decode`` checks length, frame type and every signal's DBC range.
-    """
-
-    def __init__(self, network: SimCanNetwork, node_name: str, db: Database | None = None
-                 ) -> None:
-        self.network = network
-        self.bus = SimCanBus(network, node_name)
-        self.db = db if db is not None else pod_database()
-        self.by_name: dict[str, Message] = {m.name: m for m in self.db.messages}
-        self.by_id: dict[int, Message] = {m.frame_id: m for m in self.db.messages}
-        # cantools' layouts precompiled once per message (same bytes, same strict errors)
-        self._codecs: dict[str, MessageCodec] = {m.name: MessageCodec(m) for m in self.db.messages}
-        self._ranges: dict[str, list[tuple[str, float, float]]] = {
-            m.name: [(s.name, float(s.minimum), float(s.maximum)) for s in m.signals
-                     if s.minimum is not None and s.maximum is not None]
-            for m in self.db.messages}
-        self.tx_frames = 0
-        self.tx_errors = 0
-        self.rx_frames = 0
-        self.bad_frames = 0
-
-    def shutdown(self) -> None:
-        self.bus.shutdown()
-
-    def sync(self, t_ns: int) -> None:
-        if self.network.now_ns < t_ns:
-            self.network.advance_to(t_ns)
-
-    def encode(self, name: str, signals: dict[str, Any]) -> can.Message:
-        codec = self._codecs[name]
-        m = codec.message
-        return can.Message(arbitration_id=m.frame_id, is_extended_id=False,
-                           data=codec.encode(signals), dlc=m.length)
-
-    def send(self, name: str, signals: dict[str, Any]) -> bool:
-        return self.send_raw(self.encode(name, signals))
-
-    def send_raw(self, msg: can.Message) -> bool:
-        try:
-            self.bus.send(msg)
-        except (HalError, can.CanError):
-            self.tx_errors += 1
-            return False
-        self.tx_frames += 1
-        return True
-
-    def frames(self) -> list[can.Message]:
-        """Frames whose last bit is on the wire by now, oldest first (what ``recv`` would
-        return one by one; taken from the controller's FIFO in one go, as a driver's receive
-        interrupt drains the message RAM). A bus-off controller receives nothing."""
-        bus = self.bus
-        q = bus.rx_queue
-        if not q or bus._bus_off:
-            return []
-        now_s = self.network.now_ns * 1e-9 + 1e-12
-        out = []
-        while q and q[0].timestamp <= now_s:
-            out.append(q.popleft())
-        self.rx_frames += len(out)
-        return out
-
-    def decode(self, msg: can.Message, expected: Message) -> dict[str, float] | None:
-        """Decoded signals of a frame on one of our IDs, or None (counted) if malformed."""
-        if msg.is_extended_id or msg.is_remote_frame or len(msg.data) != expected.length:
-            self.bad_frames += 1
-            return None
-        try:
-            sig = self._codecs[expected.name].decode(bytes(msg.data))
-        except Exception:  # noqa: BLE001 - any decode failure is a bad frame, never raised
-            self.bad_frames += 1
-            return None
-        for name, lo, hi in self._ranges[expected.name]:
-            v = sig.get(name)
-            if not isinstance(v, int | float) or not lo - 1e-9 <= v <= hi + 1e-9:
-                self.bad_frames += 1
-                return None
-        return sig  # type: ignore[return-value]
-
-
-def _clamp(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else hi if x > hi else x
-
-
 class MotorController:
     """The motor controller ECU (CAN node ``mc``) with its LIM and averaged inverter."""
 
@@ -204,7 +103,7 @@ class MotorController:
         p = {**DEFAULTS, **(params or {})}
         self.params = p
         self.world = world
-        self.port = PeerPort(network, "mc")
+        self.port = PeerPort(network, "mc", subscriptions=("VC_MOTOR_CMD", "VC_MC_POLL"))
         self.inverter = inverter if inverter is not None else AveragedInverter(
             p.get("inverter"))
         self.lim = lim if lim is not None else LinearInductionMotor(p.get("lim"), self.inverter)
@@ -227,10 +126,6 @@ class MotorController:
         self.thermal_tau_s = float(p["thermal_tau_s"])
         self.over_temp_c = float(p["over_temp_c"])
         self.drives_world_current = bool(p["drives_world_current"])
-        self._m_cmd = self.port.by_name["VC_MOTOR_CMD"]
-        self._m_poll = self.port.by_name["VC_MC_POLL"]
-        self._id_cmd = self._m_cmd.frame_id
-        self._id_poll = self._m_poll.frame_id
         # command state
         self.mode = 0
         self.enable = False
@@ -309,16 +204,12 @@ class MotorController:
                 pass
             self._pending_polls.clear()
         else:
-            for msg in port.frames():
-                aid = msg.arbitration_id
-                if aid == self._id_cmd:
-                    sig = port.decode(msg, self._m_cmd)
-                    if sig is not None:
-                        self._on_cmd(sig, t_ns)
-                elif aid == self._id_poll:
-                    if port.decode(msg, self._m_poll) is not None:
-                        self.polls += 1
-                        self._pending_polls.append(int(round(msg.timestamp * 1e9)))
+            for name, sig, t_rx_ns in port.receive():
+                if name == "VC_MOTOR_CMD":
+                    self._on_cmd(sig, t_ns)
+                else:  # VC_MC_POLL
+                    self.polls += 1
+                    self._pending_polls.append(t_rx_ns)
         self._control(t_ns, dt_s)
         if not self.silent:
             self._transmit(t_ns)
@@ -422,10 +313,10 @@ class MotorController:
     def _send_status(self) -> None:
         self._cnt_status = (self._cnt_status + 1) & 0xFF
         msg = self.port.encode("MC_STATUS", {
-            "rpm": int(round(_clamp(self.rpm, -32768.0, 32767.0))),
-            "torque_nm": round(_clamp(self.torque_nm, -3276.8, 3276.7), 1),
-            "position_m": _clamp(self.position_m, 0.0, 3276.75),  # cantools rounds to 0.05
+            "rpm": self.rpm, "torque_nm": self.torque_nm, "position_m": self.position_m,
             "state": self.state, "fault": self.fault, "counter": self._cnt_status})
+        if msg is None:
+            return
         if self._bad_tx > 0:
             self._bad_tx -= 1
             msg = can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False,
@@ -436,10 +327,8 @@ class MotorController:
     def _send_power(self) -> None:
         self._cnt_power = (self._cnt_power + 1) & 0xFF
         self.port.send("MC_POWER", {
-            "dc_bus_v": round(_clamp(self.dc_link_v, 0.0, 6553.5), 1),
-            "dc_current_a": round(_clamp(self.dc_current_a, -3276.8, 3276.7), 1),
-            "output_freq_hz": round(_clamp(abs(self.output_freq_hz), 0.0, 655.35), 2),
-            "temp_c": int(round(_clamp(self.temp_c, -128.0, 127.0))),
+            "dc_bus_v": self.dc_link_v, "dc_current_a": self.dc_current_a,
+            "output_freq_hz": abs(self.output_freq_hz), "temp_c": self.temp_c,
             "counter": self._cnt_power})
 
     def health_bits(self) -> int:
@@ -471,4 +360,5 @@ class MotorController:
                 "polls_answered": self.polls_answered, "cmd_frames": self.cmd_frames,
                 "bad_frames": self.port.bad_frames, "watchdog_trips": self.watchdog_trips,
                 "tx_frames": self.port.tx_frames, "tx_errors": self.port.tx_errors,
+                "tx_saturations": dict(self.port.tx_saturations),
                 "temp_c": self.temp_c}

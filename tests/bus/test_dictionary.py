@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 
 import can
-import cantools
 import pytest
 
 from bus.dictionary import MessageDictionary, RxCounters
@@ -39,10 +39,14 @@ def test_every_message_round_trips(name: str) -> None:
             assert got[1][k] == pytest.approx(v, abs=m.get_signal_by_name(k).scale / 2)
 
 
-def test_encode_is_strict_on_range() -> None:
-    with pytest.raises(cantools.database.EncodeError):
-        D.encode("NAV_POSE", {"position_m": -5.0, "velocity_mps": 0, "accel_mps2": 0,
-                              "valid": 1, "diverged": 0, "counter": 0})
+def test_encode_saturates_to_range() -> None:
+    # the codec stays strict; the dictionary clamps and counts (tests/bus/test_saturation.py)
+    sat: Counter[str] = Counter()
+    frame = D.encode("NAV_POSE", {"position_m": -5.0, "velocity_mps": 0, "accel_mps2": 0,
+                                  "valid": 1, "diverged": 0, "counter": 0}, sat)
+    got = D.decode(frame)
+    assert got is not None and got[1]["position_m"] == 0
+    assert sat == Counter({"NAV_POSE.position_m": 1})
 
 
 def test_ids_unique_and_classic_standard() -> None:

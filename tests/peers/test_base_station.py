@@ -6,10 +6,10 @@ import can
 import cantools
 import pytest
 
+from bus.dictionary import DBC_PATH
 from sim_backend.can_bus import SimCanBus
 from sim_backend.peers import install_peers
 from sim_backend.peers.base_station import BaseStation
-from sim_backend.peers.motor_controller import DBC_PATH
 from sim_backend.pod import SimPod
 
 DB = cantools.database.load_file(str(DBC_PATH), strict=True)

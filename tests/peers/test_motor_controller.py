@@ -8,11 +8,11 @@ import can
 import cantools
 import pytest
 
+from bus.dictionary import DBC_PATH
 from sim_backend.can_bus import SimCanBus
 from sim_backend.peers import install_peers
 from sim_backend.peers.lim import LinearInductionMotor
 from sim_backend.peers.motor_controller import (
-    DBC_PATH,
     FAULT_CMD_TIMEOUT,
     FAULT_DC_LINK,
     STATE_FAULT,

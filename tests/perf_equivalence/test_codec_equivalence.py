@@ -87,6 +87,23 @@ def test_out_of_range_and_bad_input_raise_as_cantools(message: Message) -> None:
             codec.encode({**base, s.name: s.maximum + 10 * abs(s.conversion.scale)})
 
 
+@pytest.mark.parametrize("message", MESSAGES, ids=lambda m: m.name)
+def test_try_encode_is_the_fast_path_or_none(message: Message) -> None:
+    # what the saturating dictionary tries first: cantools' bytes for every in-range value
+    # (every pod message is on the fast path), None where cantools would be asked (and
+    # would raise on an out-of-range or bad value)
+    codec = MessageCodec(message)
+    rnd = random.Random(3000 + message.frame_id)
+    for _ in range(200):
+        values = {s.name: _in_range_value(s, rnd) for s in message.signals}
+        assert codec.try_encode(values) == message.encode(values, scaling=True, strict=True)
+    s = message.signals[0]
+    base = {x.name: _in_range_value(x, rnd) for x in message.signals}
+    for bad in (s.maximum + 10 * abs(s.conversion.scale), math.nan, "no_such_choice", None):
+        assert codec.try_encode({**base, s.name: bad}) is None, bad
+    assert codec.try_encode({**base, "extra": 1}) is None
+
+
 def _typed(d: dict) -> list[tuple[str, type, str]]:
     return [(k, type(v), repr(v)) for k, v in d.items()]
 
