@@ -47,10 +47,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from pydantic import Field, field_validator
+
 from chips.acs773 import TRIM_VCC_V as _CHIP_TRIM_VCC_V
 from chips.acs773 import VARIANTS as _CHIP_VARIANTS
 from chips.acs773 import Acs773Variant
-from drivers.base import Driver, DriverError
+from drivers.base import Driver, DriverError, DriverParams, Sample
 
 
 class ImplausibleReadingError(DriverError):
@@ -85,8 +87,7 @@ def current_from_output(variant: Acs773Variant, vcc_v: float, v_out: float,
 
 
 @dataclass(frozen=True, slots=True)
-class Acs773Sample:
-    t_ns: int
+class Acs773Sample(Sample):
     current_a: float  # + = the direction the part's arrow marks (discharge on the HV bus)
     output_v: float  # sensor output voltage, before the divider
     raw: float  # mean ADC counts of this poll
@@ -100,32 +101,60 @@ class Acs773(Driver):
     #: map, theduchy.ualr.edu/?p=962]
     default_rate_hz: ClassVar[float] = 100.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params (see the module docstring for the signal chain)."""
+
+        #: part name, ``LCB-100B`` or ``ACS773LCB-100B`` (a key of ``VARIANTS``)
+        variant: str = "LCB-100B"
+        #: override the variant's rated range (A), sensitivity at 5 V (mV/A), zero point
+        range_a: float | None = Field(None, gt=0)
+        sens_mv_per_a: float | None = Field(None, gt=0)
+        zero_frac: float | None = Field(None, ge=0, lt=1)
+        #: sensor supply (V)
+        vcc_v: float = Field(5.0, gt=0)
+        #: V_pin / V_out of the divider in front of the ADC
+        divider_ratio: float = Field(1.0 / 3.0, gt=0, le=1)
+        #: raw conversions averaged per poll
+        oversample: int = Field(4, ge=1)
+        #: sensor output voltage error subtracted before the conversion (V)
+        zero_offset_v: float = 0.0
+        #: a reading this close to an ADC rail (counts) is a wiring fault
+        rail_margin_counts: int = Field(2, ge=0)
+        #: outputs beyond the part's swing mean a short to a rail (UNVERIFIED swing limits)
+        out_min_frac: float = Field(0.02, ge=0, le=1)
+        out_max_frac: float = Field(0.98, ge=0, le=1)
+        #: identical oversampled sums in a row that mark the output stuck (0 = off)
+        stuck_after: int = Field(100, ge=0)
+        #: a zero calibration that finds more than this (A) is refused (current, or a fault)
+        max_zero_offset_a: float = Field(3.0, gt=0)
+
+        @field_validator("variant")
+        @classmethod
+        def _known_variant(cls, v: str) -> str:
+            key = v.upper().removeprefix("ACS773")
+            if key not in VARIANTS:
+                raise ValueError(f"variant {key!r} not in {sorted(VARIANTS)}")
+            return key
+
+    def __init__(self, name: str, handle: Any,
+                 params: Acs773.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        key = str(p.get("variant", "LCB-100B")).upper().removeprefix("ACS773")
-        if key not in VARIANTS:
-            raise DriverError(f"{name}: variant {key!r} not in {sorted(VARIANTS)}")
-        base = VARIANTS[key]
+        p: Acs773.Params = self.p
+        base = VARIANTS[p.variant]
         self.variant = Acs773Variant(
-            base.part, float(p.get("range_a", base.range_a)),
-            float(p.get("sens_mv_per_a", base.sens_mv_per_a)),
-            float(p.get("zero_frac", base.zero_frac)), base.bidirectional, base.verified)
-        self.vcc_v = float(p.get("vcc_v", 5.0))
-        self.divider_ratio = float(p.get("divider_ratio", 1.0 / 3.0))
-        self.oversample = int(p.get("oversample", 4))
-        self.zero_offset_v = float(p.get("zero_offset_v", 0.0))
-        self.rail_margin_counts = int(p.get("rail_margin_counts", 2))
-        # outputs beyond the part's swing mean a short to a rail (UNVERIFIED swing limits)
-        self.out_min_frac = float(p.get("out_min_frac", 0.02))
-        self.out_max_frac = float(p.get("out_max_frac", 0.98))
-        self.stuck_after = int(p.get("stuck_after", 100))
-        #: a zero calibration that finds more than this is refused (current flowing, or a fault)
-        self.max_zero_offset_a = float(p.get("max_zero_offset_a", 3.0))
-        if not 0.0 < self.divider_ratio <= 1.0:
-            raise DriverError(f"{name}: divider_ratio must be in (0, 1]")
-        if self.oversample < 1:
-            raise DriverError(f"{name}: oversample must be >= 1")
+            base.part, base.range_a if p.range_a is None else p.range_a,
+            base.sens_mv_per_a if p.sens_mv_per_a is None else p.sens_mv_per_a,
+            base.zero_frac if p.zero_frac is None else p.zero_frac,
+            base.bidirectional, base.verified)
+        self.vcc_v = p.vcc_v
+        self.divider_ratio = p.divider_ratio
+        self.oversample = p.oversample
+        self.zero_offset_v = p.zero_offset_v
+        self.rail_margin_counts = p.rail_margin_counts
+        self.out_min_frac = p.out_min_frac
+        self.out_max_frac = p.out_max_frac
+        self.stuck_after = p.stuck_after
+        self.max_zero_offset_a = p.max_zero_offset_a
         self.bits = int(handle.bits)
         self.volts_per_count = float(handle.volts_per_count)
         self.full_counts = (1 << self.bits) - 1
@@ -148,14 +177,14 @@ class Acs773(Driver):
             raise DriverError(
                 f"{self.name}: VCC {self.vcc_v} V x divider {self.divider_ratio:.3f} = {top:.3f} V "
                 f"exceeds the ADC full scale {full_scale_v:.3f} V (an overvoltage on the pin)")
-        self._measure()  # rail and swing checks
+        self._read_output()  # rail and swing checks
 
     def _configure(self) -> None:
         self._last_raw_sum = None
         self._same_count = 0
 
     def _config_ok(self) -> bool:
-        self._measure()
+        self._read_output()
         return True
 
     # measuring --------------------------------------------------------------------------
@@ -176,7 +205,7 @@ class Acs773(Driver):
         v_out = mean_counts * self.volts_per_count / self.divider_ratio
         return current_from_output(self.variant, self.vcc_v, v_out, self.zero_offset_v), v_out
 
-    def _measure(self) -> tuple[int, float, float, float]:
+    def _read_output(self) -> tuple[int, float, float, float]:
         """(raw sum, mean counts, current A, output V) with the rail and swing checks."""
         total = self._read_counts()
         mean = total / self.oversample
@@ -187,8 +216,8 @@ class Acs773(Driver):
                 f"({self.out_min_frac:.0%}..{self.out_max_frac:.0%} of VCC): short to a rail?")
         return total, mean, current, v_out
 
-    def _step(self, t_ns: int) -> Acs773Sample:
-        total, mean, current, v_out = self._measure()
+    def _collect(self, t_ns: int) -> Acs773Sample:
+        total, mean, current, v_out = self._read_output()
         self._check_stuck(total)
         if self._cal_left > 0:
             self._cal_sum += v_out

@@ -16,7 +16,9 @@ Normal mode (continuous cycling, ``mode = "normal"``) burst-reads at the poll ra
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
+
+from pydantic import Field, model_validator
 
 from chips.bmp280 import (
     CALIB_LEN,
@@ -42,7 +44,7 @@ from chips.bmp280 import (
     STATUS_MEASURING,
     T_SB_CODE,
 )
-from drivers.base import Driver, DriverError
+from drivers.base import Driver, DriverError, DriverParams, Sample
 from hal.errors import WrongDeviceError
 from hal.regmap import Reg, RegisterMap, register_transport
 
@@ -125,8 +127,10 @@ def measurement_time_max_ns(osrs_t: int, osrs_p: int) -> int:
 
 
 @dataclass(frozen=True, slots=True)
-class Bmp280Sample:
-    t_ns: int
+class Bmp280Sample(Sample):
+    """``t_ns`` is the end of the conversion (forced mode: its datasheet-maximum ready time;
+    normal mode: the poll that read it)."""
+
     pressure_pa: float
     temperature_c: float
 
@@ -134,29 +138,44 @@ class Bmp280Sample:
 class Bmp280(Driver):
     compatible: ClassVar[tuple[str, ...]] = ("bosch,bmp280",)
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params; the oversampling and filter choices are the chip's codes
+        (``OSRS_CODE``, ``FILTER_CODE``) [BMP-DS p12-p13, p25-p26]."""
+
+        #: temperature oversampling (0 = temperature skipped)
+        osrs_t: Literal[0, 1, 2, 4, 8, 16] = 1
+        #: pressure oversampling (0 = pressure skipped)
+        osrs_p: Literal[0, 1, 2, 4, 8, 16] = 4
+        #: IIR filter coefficient (0 = off)
+        filter: Literal[0, 2, 4, 8, 16] = 0
+        #: ``forced``: one conversion per trigger; ``normal``: the chip cycles on its own
+        mode: Literal["forced", "normal"] = "forced"
+        #: normal-mode standby between conversions, ms (one of ``T_SB_CODE``)
+        t_sb_ms: float = 62.5
+        #: this many identical raw bursts in a row mark the output stuck
+        stuck_after: int = Field(25, ge=1)
+
+        @model_validator(mode="after")
+        def _standby_is_a_code(self) -> Bmp280.Params:
+            if self.mode == "normal" and self.t_sb_ms not in T_SB_CODE:
+                raise ValueError(f"t_sb_ms={self.t_sb_ms} not in {sorted(T_SB_CODE)}")
+            return self
+
+    def __init__(self, name: str, handle: Any,
+                 params: Bmp280.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.osrs_t = int(p.get("osrs_t", 1))
-        self.osrs_p = int(p.get("osrs_p", 4))
-        self.filter = int(p.get("filter", 0))
-        self.mode = str(p.get("mode", "forced"))
-        self.t_sb_ms = float(p.get("t_sb_ms", 62.5))
-        for field, table in (("osrs_t", OSRS_CODE), ("osrs_p", OSRS_CODE),
-                             ("filter", FILTER_CODE)):
-            if getattr(self, field) not in table:
-                raise DriverError(f"{name}: {field}={getattr(self, field)} not in {sorted(table)}")
-        if self.mode not in ("forced", "normal"):
-            raise DriverError(f"{name}: mode must be forced or normal")
-        if self.mode == "normal" and self.t_sb_ms not in T_SB_CODE:
-            raise DriverError(f"{name}: t_sb_ms={self.t_sb_ms} not in {sorted(T_SB_CODE)}")
+        p: Bmp280.Params = self.p
+        self.osrs_t = p.osrs_t
+        self.osrs_p = p.osrs_p
+        self.filter = p.filter
+        self.mode = p.mode
+        self.t_sb_ms = p.t_sb_ms
         self.regmap = RegisterMap(register_transport(handle), REGS, name=name)
         self.calib: Calibration | None = None
-        self._ready_ns: int | None = None
         self.not_ready_polls = 0
         # a live 20-bit ADC with oversampling never repeats its raw burst many times in a row:
         # that many identical bursts means a stuck output register
-        self.stuck_after = int(p.get("stuck_after", 25))
+        self.stuck_after = p.stuck_after
         self._last_raw: bytes | None = None
         self._same_raw = 0
 
@@ -182,7 +201,6 @@ class Bmp280(Driver):
         self.regmap.write("config", self._config_word())
         if self.mode == "normal":
             self.regmap.write("ctrl_meas", self._ctrl_meas(MODE_NORMAL))
-        self._ready_ns = None
 
     def _config_ok(self) -> bool:
         # forced mode returns the mode bits to sleep by itself; compare oversampling only
@@ -196,27 +214,21 @@ class Bmp280(Driver):
         self.regmap.invalidate()
 
     # measure / collect ----------------------------------------------------------------------
-    def _on_error(self) -> None:
-        self._ready_ns = None
+    def _measure(self, t_ns: int) -> int | None:
+        if self.mode != "forced":
+            return None  # normal mode: the chip cycles on its own, read at the poll rate
+        self.regmap.write("ctrl_meas", self._ctrl_meas(MODE_FORCED))
+        return t_ns + measurement_time_max_ns(self.osrs_t, self.osrs_p)
 
-    def _step(self, t_ns: int) -> Bmp280Sample | None:
+    def _collect(self, t_ns: int) -> Bmp280Sample | None:
         if self.mode == "forced":
-            if self._ready_ns is None:
-                self.regmap.write("ctrl_meas", self._ctrl_meas(MODE_FORCED))
-                self._ready_ns = t_ns + measurement_time_max_ns(self.osrs_t, self.osrs_p)
-                return None
-            if t_ns < self._ready_ns:
-                return None
             if self.regmap.read("status") & STATUS_MEASURING:
                 self.not_ready_polls += 1  # slow conversion: try again next poll
                 return None
-            stamp = self._ready_ns
-            self._ready_ns = None
+            stamp = self.ready_ns
+            assert stamp is not None
         else:
             stamp = t_ns
-        return self._collect(stamp)
-
-    def _collect(self, stamp_ns: int) -> Bmp280Sample | None:
         raw = self.regmap.read_block("press_msb", 6)  # one burst keeps P and T consistent
         self._same_raw = self._same_raw + 1 if raw == self._last_raw else 0
         self._last_raw = raw
@@ -231,7 +243,7 @@ class Bmp280(Driver):
         if p_q <= 0:
             raise DriverError(f"{self.name}: pressure compensation out of range")
         # Q24.8 Pa and 0.01 degC [BMP-DS p22]
-        return Bmp280Sample(t_ns=stamp_ns, pressure_pa=p_q / 256.0, temperature_c=t_centi / 100.0)
+        return Bmp280Sample(t_ns=stamp, pressure_pa=p_q / 256.0, temperature_c=t_centi / 100.0)
 
     def resolution(self, quantity: str) -> float:
         if quantity == "pressure_pa":

@@ -5,7 +5,9 @@ drivers ``drivers/iio/imu/bno055/bno055.c`` [LNX-bno055.c] and ``bno055_ser_core
 [LNX-bno055-ser]; adafruit/Adafruit_BNO055 ``Adafruit_BNO055.h`` [ADA-BNO-h] and the comment
 block of its ``getSystemStatus()`` [ADA-BNO-status]; adafruit/Adafruit_CircuitPython_BNO055
 ``adafruit_bno055.py`` [ADA-BNO-py]; raw register bytes from a real chip in a mbientlab
-forum post, mbientlab.com/community/discussion/comment/1783 [MBIENT].
+forum post, mbientlab.com/community/discussion/comment/1783 [MBIENT]. The register facts
+(addresses, IDs, mode codes, UNIT_SEL bits, status codes) are in ``chips/bno055.py``; the LSB
+scales are this driver's own transcription of [BNO-DS p33] (the device model has another).
 
 Transport
     The register transport comes from ``hal.regmap.register_transport(handle)``: an
@@ -82,49 +84,50 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
-from drivers.base import Driver, DriverError
+from pydantic import Field, field_validator
+
+from chips import bno055 as chip
+from chips.bno055 import (
+    ACC_ID,
+    BURST_LEN,
+    CALIB_PROFILE_LEN,
+    CHIP_ID,
+    DATA_FIRST,
+    FUSION_MODES,
+    GYR_ID,
+    MAG_ID,
+    OPR_CONFIG,
+    OPR_MODE_MASK,
+    OPR_MODES,
+    PWR_NORMAL,
+    ST_ALL_PASS,
+    SYS_ERR_TEXT,
+    SYS_STATUS_ERROR,
+    SYS_STATUS_FUSION,
+    SYS_STATUS_NO_FUSION,
+    SYS_TRIGGER_CLK_SEL,
+    SYS_TRIGGER_RST_SYS,
+    UNIT_ACC_MG,
+    UNIT_EUL_RAD,
+    UNIT_GYR_RPS,
+    UNIT_ORI_ANDROID,
+    UNIT_TEMP_F,
+)
+from chips.bno055 import REG_PAGE_ID as PAGE_ID_ADDR
+from drivers.base import Driver, DriverError, DriverParams, Sample
 from hal.errors import WrongDeviceError
 from hal.regmap import Reg, RegisterMap, register_transport
 
-# identity [BNO-DS p55], [ADA-BNO-h], [LNX-bno055.c]
-CHIP_ID = 0xA0
-ACC_ID = 0xFB
-MAG_ID = 0x32
-GYR_ID = 0x0F
+# register addresses, IDs, mode codes, UNIT_SEL bits, status codes: ``chips/bno055.py``
 ID_REGS = (("CHIP_ID", CHIP_ID), ("ACC_ID", ACC_ID), ("MAG_ID", MAG_ID), ("GYR_ID", GYR_ID))
-ST_ALL_PASS = 0x0F  # ST_RESULT bit0 ACC, bit1 MAG, bit2 GYR, bit3 MCU [ADA-BNO-h], [LNX-bno055.c]
-
-PAGE_ID_ADDR = 0x07  # on both pages [LNX-bno055.c], [ADA-BNO-py]
-
-# OPR_MODE values [BNO-DS p21 Table 3-5], [ADA-BNO-h]
-OPR_MODES: dict[str, int] = {
-    "CONFIG": 0x00, "ACCONLY": 0x01, "MAGONLY": 0x02, "GYROONLY": 0x03, "ACCMAG": 0x04,
-    "ACCGYRO": 0x05, "MAGGYRO": 0x06, "AMG": 0x07, "IMU": 0x08, "COMPASS": 0x09,
-    "M4G": 0x0A, "NDOF_FMC_OFF": 0x0B, "NDOF": 0x0C,
-}
-OPR_CONFIG = 0x00
-FUSION_MODES = frozenset(range(0x08, 0x0D))  # fusion outputs exist only here [ADA-BNO-py]
-OPR_MODE_MASK = 0x0F  # low nibble is the mode; NOT Adafruit's 0x00001111 [ADA-BNO-py]
 
 # mode switching times [BNO-DS p21 Table 3-6]
 CONFIG_TO_OP_NS = 7_000_000
 OP_TO_CONFIG_NS = 19_000_000
 BOOT_TYP_NS = 650_000_000  # after RST_SYS or power-on [ADA-BNO-py], [LNX-bno055.c]
 BOOT_WAIT_NS = 700_000_000  # Adafruit waits 0.7 s [ADA-BNO-py]
-
-PWR_NORMAL = 0x00  # PWR_MODE [ADA-BNO-h], [LNX-bno055.c]
-SYS_TRIGGER_RST_SYS = 0x20  # bit 5 [LNX-bno055.c]
-SYS_TRIGGER_CLK_SEL = 0x80  # bit 7, external crystal [LNX-bno055.c]
-
-# UNIT_SEL bits [BNO-DS p30], [LNX-bno055.c]
-UNIT_ACC_MG = 0x01
-UNIT_GYR_RPS = 0x02
-UNIT_EUL_RAD = 0x04
-UNIT_TEMP_F = 0x10
-UNIT_ORI_ANDROID = 0x80
-UNIT_SEL_MASK = UNIT_ACC_MG | UNIT_GYR_RPS | UNIT_EUL_RAD | UNIT_TEMP_F | UNIT_ORI_ANDROID
 
 # LSB scales [LNX-bno055.c] (it names the datasheet tables), [BNO-DS p33]
 ACC_LSB_PER_MPS2 = 100.0  # Table 3-17/3-35 [LNX-bno055.c]
@@ -139,29 +142,6 @@ QUA_LSB = float(1 << 14)  # Table 3-31: 1 unit = 2^14 LSB
 TEMP_LSB_PER_C = 1.0
 TEMP_DEGF_PER_LSB = 2.0  # UNVERIFIED: F = 2 * reading (s8 range), see docstring
 
-# SYS_STATUS / SYS_ERR codes [ADA-BNO-status]
-SYS_STATUS_TEXT = {
-    0: "idle", 1: "system error", 2: "initializing peripherals", 3: "system initialization",
-    4: "executing self-test", 5: "sensor fusion algorithm running",
-    6: "system running without fusion algorithm",
-}
-SYS_STATUS_ERROR = 1
-SYS_STATUS_FUSION = 5
-SYS_STATUS_NO_FUSION = 6
-SYS_ERR_TEXT = {
-    0: "no error", 1: "peripheral initialization error", 2: "system initialization error",
-    3: "self-test result failed", 4: "register map value out of range",
-    5: "register map address out of range", 6: "register map write error",
-    7: "low-power mode not available for selected operation mode",
-    8: "accelerometer power mode not available", 9: "fusion algorithm configuration error",
-    0xA: "sensor configuration error",
-}
-
-DATA_FIRST = 0x08  # ACC_DATA_X_LSB
-DATA_LAST = 0x3A  # SYS_ERR
-BURST_LEN = DATA_LAST - DATA_FIRST + 1  # 51 bytes, under the 128-byte UART limit [BNO-DS p94]
-CALIB_PROFILE_LEN = 22  # 0x55..0x6A [ADA-BNO-h], [LNX-bno055.c]
-
 
 def _s16_regs(prefix: str, addr: int, axes: tuple[str, ...]) -> tuple[Reg, ...]:
     return tuple(Reg(f"{prefix}_{a}", addr + 2 * i, width=2, access="r", volatile=True,
@@ -172,45 +152,46 @@ XYZ = ("X", "Y", "Z")
 
 # page-0 map [ADA-BNO-h], [LNX-bno055.c], [BNO-DS p53]; page-1 subset [ADA-BNO-py]
 REGS: tuple[Reg, ...] = (
-    Reg("CHIP_ID", 0x00, access="r", page=0),
-    Reg("ACC_ID", 0x01, access="r", page=0),
-    Reg("MAG_ID", 0x02, access="r", page=0),
-    Reg("GYR_ID", 0x03, access="r", page=0),
-    Reg("SW_REV_ID", 0x04, width=2, access="r", page=0),
-    Reg("BL_REV_ID", 0x06, access="r", page=0),
-    *_s16_regs("ACC_DATA", 0x08, XYZ),
-    *_s16_regs("MAG_DATA", 0x0E, XYZ),
-    *_s16_regs("GYR_DATA", 0x14, XYZ),
-    *_s16_regs("EUL", 0x1A, ("HEADING", "ROLL", "PITCH")),
-    *_s16_regs("QUA", 0x20, ("W", "X", "Y", "Z")),
-    *_s16_regs("LIA", 0x28, XYZ),
-    *_s16_regs("GRV", 0x2E, XYZ),
-    Reg("TEMP", 0x34, access="r", volatile=True, page=0, signed=True),
-    Reg("CALIB_STAT", 0x35, access="r", volatile=True, page=0),
-    Reg("ST_RESULT", 0x36, access="r", volatile=True, page=0),
-    Reg("INT_STA", 0x37, access="r", volatile=True, page=0),
-    Reg("SYS_CLK_STATUS", 0x38, access="r", volatile=True, page=0),
-    Reg("SYS_STATUS", 0x39, access="r", volatile=True, page=0),
-    Reg("SYS_ERR", 0x3A, access="r", volatile=True, page=0),
-    Reg("UNIT_SEL", 0x3B, page=0),
+    Reg("CHIP_ID", chip.REG_CHIP_ID, access="r", page=0),
+    Reg("ACC_ID", chip.REG_ACC_ID, access="r", page=0),
+    Reg("MAG_ID", chip.REG_MAG_ID, access="r", page=0),
+    Reg("GYR_ID", chip.REG_GYR_ID, access="r", page=0),
+    Reg("SW_REV_ID", chip.REG_SW_REV_ID, width=2, access="r", page=0),
+    Reg("BL_REV_ID", chip.REG_BL_REV_ID, access="r", page=0),
+    *_s16_regs("ACC_DATA", chip.REG_ACC_DATA, XYZ),
+    *_s16_regs("MAG_DATA", chip.REG_MAG_DATA, XYZ),
+    *_s16_regs("GYR_DATA", chip.REG_GYR_DATA, XYZ),
+    *_s16_regs("EUL", chip.REG_EUL_DATA, ("HEADING", "ROLL", "PITCH")),
+    *_s16_regs("QUA", chip.REG_QUA_DATA, ("W", "X", "Y", "Z")),
+    *_s16_regs("LIA", chip.REG_LIA_DATA, XYZ),
+    *_s16_regs("GRV", chip.REG_GRV_DATA, XYZ),
+    Reg("TEMP", chip.REG_TEMP, access="r", volatile=True, page=0, signed=True),
+    Reg("CALIB_STAT", chip.REG_CALIB_STAT, access="r", volatile=True, page=0),
+    Reg("ST_RESULT", chip.REG_ST_RESULT, access="r", volatile=True, page=0),
+    Reg("INT_STA", chip.REG_INT_STA, access="r", volatile=True, page=0),
+    Reg("SYS_CLK_STATUS", chip.REG_SYS_CLK_STATUS, access="r", volatile=True, page=0),
+    Reg("SYS_STATUS", chip.REG_SYS_STATUS, access="r", volatile=True, page=0),
+    Reg("SYS_ERR", chip.REG_SYS_ERR, access="r", volatile=True, page=0),
+    Reg("UNIT_SEL", chip.REG_UNIT_SEL, page=0),
     # 0x3C is reserved: the Linux driver treats it as unreadable [LNX-bno055.c]
-    Reg("OPR_MODE", 0x3D, page=0),
-    Reg("PWR_MODE", 0x3E, page=0),
-    Reg("SYS_TRIGGER", 0x3F, access="w", volatile=True, page=0),
-    Reg("TEMP_SOURCE", 0x40, page=0),
-    Reg("AXIS_MAP_CONFIG", 0x41, page=0),
-    Reg("AXIS_MAP_SIGN", 0x42, page=0),
+    Reg("OPR_MODE", chip.REG_OPR_MODE, page=0),
+    Reg("PWR_MODE", chip.REG_PWR_MODE, page=0),
+    Reg("SYS_TRIGGER", chip.REG_SYS_TRIGGER, access="w", volatile=True, page=0),
+    Reg("TEMP_SOURCE", chip.REG_TEMP_SOURCE, page=0),
+    Reg("AXIS_MAP_CONFIG", chip.REG_AXIS_MAP_CONFIG, page=0),
+    Reg("AXIS_MAP_SIGN", chip.REG_AXIS_MAP_SIGN, page=0),
     *(Reg(f"{name}_OFFSET_{a}", base + 2 * i, width=2, page=0, signed=True)
-      for name, base in (("ACC", 0x55), ("MAG", 0x5B), ("GYR", 0x61))
+      for name, base in (("ACC", chip.REG_ACC_OFFSET), ("MAG", chip.REG_MAG_OFFSET),
+                         ("GYR", chip.REG_GYR_OFFSET))
       for i, a in enumerate(XYZ)),
-    Reg("ACC_RADIUS", 0x67, width=2, page=0, signed=True),
-    Reg("MAG_RADIUS", 0x69, width=2, page=0, signed=True),
+    Reg("ACC_RADIUS", chip.REG_ACC_RADIUS, width=2, page=0, signed=True),
+    Reg("MAG_RADIUS", chip.REG_MAG_RADIUS, width=2, page=0, signed=True),
     # page 1 [ADA-BNO-py], [LNX-bno055.c]
-    Reg("ACC_CONFIG", 0x08, page=1),
-    Reg("MAG_CONFIG", 0x09, page=1),
-    Reg("GYR_CONFIG_0", 0x0A, page=1),
-    Reg("GYR_CONFIG_1", 0x0B, page=1),
-    Reg("UNIQUE_ID", 0x50, width=16, access="r", page=1),
+    Reg("ACC_CONFIG", chip.REG_ACC_CONFIG, page=1),
+    Reg("MAG_CONFIG", chip.REG_MAG_CONFIG, page=1),
+    Reg("GYR_CONFIG_0", chip.REG_GYR_CONFIG_0, page=1),
+    Reg("GYR_CONFIG_1", chip.REG_GYR_CONFIG_1, page=1),
+    Reg("UNIQUE_ID", chip.REG_UNIQUE_ID, width=16, access="r", page=1),
 )
 PAGE_REG = Reg("PAGE_ID", PAGE_ID_ADDR, access="rw", volatile=True)
 CALIB_PROFILE_REGS = (
@@ -291,7 +272,7 @@ def _vec(raw: bytes, offset: int, lsb: float) -> tuple[float, float, float]:
 
 
 @dataclass(frozen=True, slots=True)
-class Bno055Sample:
+class Bno055Sample(Sample):
     """One burst of the BNO055 outputs in SI units.
 
     ``euler_deg`` is (heading, roll, pitch); ``quaternion`` is (w, x, y, z);
@@ -300,7 +281,6 @@ class Bno055Sample:
     configured mode, returned an implausible quaternion, or the outputs are stuck.
     """
 
-    t_ns: int
     linear_accel_mps2: tuple[float, float, float]
     gravity_mps2: tuple[float, float, float]
     accel_mps2: tuple[float, float, float]
@@ -411,37 +391,94 @@ class Bno055(Driver):
     #: fusion data output rate in NDOF [BNO-DS p31 Table 3-14]
     default_rate_hz: ClassVar[float] = 100.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: operating mode, units, axis remap, calibration, timing."""
+
+        #: operating mode, by name (a key of ``OPR_MODES``, any case) or OPR_MODE value;
+        #: validated to the OPR_MODE value
+        mode: str | int = "NDOF"
+        #: output units (UNIT_SEL) [BNO-DS p30]
+        accel_unit: Literal["mps2", "mg"] = "mps2"
+        gyro_unit: Literal["dps", "rps"] = "dps"
+        euler_unit: Literal["deg", "rad"] = "deg"
+        temp_unit: Literal["c", "f"] = "c"
+        orientation: Literal["windows", "android"] = "windows"
+        #: AXIS_MAP_CONFIG / AXIS_MAP_SIGN for the mounting (defaults [BNO-DS p24])
+        axis_map_config: int = Field(0x24, ge=0, le=0xFF)
+        axis_map_sign: int = Field(0x00, ge=0, le=0x07)
+        #: the board has the external 32 kHz crystal
+        ext_crystal: bool = False
+        #: ACC_CONFIG (page 1) to write; None keeps the chip's
+        acc_config: int | None = Field(None, ge=0, le=0xFF)
+        #: the 22 calibration profile bytes 0x55..0x6A as hex; None: calibrate in place
+        calibration_profile: str | None = None
+        #: RST_SYS at the first probe
+        reset_on_probe: bool = False
+        #: refuse a chip whose power-on self-test failed
+        require_self_test: bool = True
+        #: read the 16-byte unique id at the first probe (page 1)
+        read_unique_id: bool = True
+        #: waits of the mode switches and the boot (ns) [BNO-DS p21]
+        boot_time_ns: int = Field(BOOT_WAIT_NS, ge=0)
+        config_to_op_ns: int = Field(CONFIG_TO_OP_NS, ge=0)
+        op_to_config_ns: int = Field(OP_TO_CONFIG_NS, ge=0)
+        switch_margin_ns: int = Field(1_000_000, ge=0)
+        #: identical raw bursts in a row that mark the output stuck (0 = off)
+        stuck_after: int = Field(50, ge=0)
+        #: a quaternion whose norm is further than this from 1 is refused
+        quat_norm_tol: float = Field(0.02, gt=0)
+
+        @field_validator("accel_unit", "gyro_unit", "euler_unit", "temp_unit", "orientation",
+                         mode="before")
+        @classmethod
+        def _lower(cls, v: Any) -> Any:
+            return v.lower() if isinstance(v, str) else v
+
+        @field_validator("mode")
+        @classmethod
+        def _operating_mode(cls, v: str | int) -> int:
+            if isinstance(v, str):
+                if v.upper() not in OPR_MODES:
+                    raise ValueError(f"mode {v!r} not in {sorted(OPR_MODES)}")
+                v = OPR_MODES[v.upper()]
+            if v == OPR_CONFIG or v not in OPR_MODES.values():
+                raise ValueError(f"mode 0x{v:02X} is not an operating mode")
+            return v
+
+        @field_validator("calibration_profile")
+        @classmethod
+        def _profile_bytes(cls, v: str | None) -> str | None:
+            if v:
+                try:
+                    n = len(bytes.fromhex(v))
+                except ValueError:
+                    raise ValueError("calibration_profile is not hex") from None
+                if n != CALIB_PROFILE_LEN:
+                    raise ValueError(f"calibration_profile must be {CALIB_PROFILE_LEN} bytes")
+            return v
+
+    def __init__(self, name: str, handle: Any,
+                 params: Bno055.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        mode = p.get("mode", "NDOF")
-        if isinstance(mode, str):
-            if mode.upper() not in OPR_MODES:
-                raise DriverError(f"{name}: mode {mode!r} not in {sorted(OPR_MODES)}")
-            mode = OPR_MODES[mode.upper()]
-        self.mode = int(mode)
-        if self.mode == OPR_CONFIG or self.mode not in OPR_MODES.values():
-            raise DriverError(f"{name}: mode 0x{self.mode:02X} is not an operating mode")
-        self.unit_sel = unit_sel_from_params(p)
+        p: Bno055.Params = self.p
+        self.mode = int(p.mode)
+        self.unit_sel = unit_sel_from_params(p.model_dump())
         self.scales = UnitScales(self.unit_sel)
-        self.axis_map_config = int(p.get("axis_map_config", 0x24))  # default [BNO-DS p24]
-        self.axis_map_sign = int(p.get("axis_map_sign", 0x00))
-        self.ext_crystal = bool(p.get("ext_crystal", False))
-        acc_config = p.get("acc_config")
-        self.acc_config = None if acc_config is None else int(acc_config)
-        profile = p.get("calibration_profile")
+        self.axis_map_config = p.axis_map_config
+        self.axis_map_sign = p.axis_map_sign
+        self.ext_crystal = p.ext_crystal
+        self.acc_config = p.acc_config
+        profile = p.calibration_profile
         self.calibration_profile = bytes.fromhex(profile) if profile else None
-        if self.calibration_profile is not None and len(self.calibration_profile) != 22:
-            raise DriverError(f"{name}: calibration_profile must be {CALIB_PROFILE_LEN} bytes")
-        self.reset_on_probe = bool(p.get("reset_on_probe", False))
-        self.require_self_test = bool(p.get("require_self_test", True))
-        self.read_unique_id = bool(p.get("read_unique_id", True))
-        self.boot_time_ns = int(p.get("boot_time_ns", BOOT_WAIT_NS))
-        self.config_to_op_ns = int(p.get("config_to_op_ns", CONFIG_TO_OP_NS))
-        self.op_to_config_ns = int(p.get("op_to_config_ns", OP_TO_CONFIG_NS))
-        self.switch_margin_ns = int(p.get("switch_margin_ns", 1_000_000))
-        self.stuck_after = int(p.get("stuck_after", 50))
-        self.quat_norm_tol = float(p.get("quat_norm_tol", 0.02))
+        self.reset_on_probe = p.reset_on_probe
+        self.require_self_test = p.require_self_test
+        self.read_unique_id = p.read_unique_id
+        self.boot_time_ns = p.boot_time_ns
+        self.config_to_op_ns = p.config_to_op_ns
+        self.op_to_config_ns = p.op_to_config_ns
+        self.switch_margin_ns = p.switch_margin_ns
+        self.stuck_after = p.stuck_after
+        self.quat_norm_tol = p.quat_norm_tol
 
         self.transport = register_transport(handle)
         self.regmap = RegisterMap(self.transport, REGS, page_reg=PAGE_REG, name=name)
@@ -453,7 +490,6 @@ class Bno055(Driver):
         self.device_faults = 0
         self.stuck_frames = 0
         self._state = "idle"
-        self._ready_ns: int | None = None
         self._wait_ns = 0
         self._reset_pending = False
         self._ever_configured = False
@@ -502,7 +538,6 @@ class Bno055(Driver):
         else:
             self._wait_ns = 0
         self._state = "enter_config"
-        self._ready_ns = None
 
     def _write_config(self) -> None:
         """Registers writable only in CONFIG mode [BNO-DS p22]."""
@@ -533,7 +568,7 @@ class Bno055(Driver):
         self.regmap.write("SYS_TRIGGER", SYS_TRIGGER_RST_SYS)
         self.regmap.invalidate()
         self._state = "boot"
-        self._ready_ns = None
+        self._restart_cycle()  # the boot wait starts at the next poll
 
     @property
     def state(self) -> str:
@@ -544,45 +579,53 @@ class Bno055(Driver):
         return self._state == "run"
 
     # state machine ------------------------------------------------------------------------
-    def _on_error(self) -> None:
+    # Bring-up runs on the measure/collect cycle: ``_measure`` starts a stage's wait (from
+    # the first poll in that stage), ``_collect`` finishes the stage once the wait is over
+    # and starts the next one's within the same poll (``_collect_at``). In "run" there is
+    # nothing to start: the chip streams its fusion output and every poll reads it.
+    def _on_error(self, t_ns: int) -> None:
+        # a failed step elsewhere (boot, restart, run) is retried by the next poll
         if self._state in ("enter_config", "wait_op"):
             self._state = "restart"
+            self._restart_cycle()
 
-    def _wait(self, t_ns: int, wait_ns: int) -> bool:
-        """True once ``wait_ns`` has passed since the first poll that asked."""
-        if self._ready_ns is None:
-            self._ready_ns = t_ns + wait_ns
-        return t_ns >= self._ready_ns
-
-    def _step(self, t_ns: int) -> Bno055Sample | None:
-        if self._state == "idle":
+    def _measure(self, t_ns: int) -> int | None:
+        state = self._state
+        if state == "idle":
             raise DriverError(f"{self.name}: polled before probe")
-        if self._state == "restart":
+        if state == "boot":
+            return t_ns + self.boot_time_ns
+        if state == "enter_config" and self._wait_ns:
+            return t_ns + self._wait_ns
+        return None  # restart, no CONFIG switch to wait for, or running: collect now
+
+    def _collect(self, t_ns: int) -> Bno055Sample | None:
+        state = self._state
+        if state == "restart":
             self._configure()
+            self._restart_cycle()  # the configuration's first wait starts at the next poll
             return None
-        if self._state == "boot":
-            if not self._wait(t_ns, self.boot_time_ns):
-                return None
+        if state == "boot":
             self._probe()  # it must come back as a BNO055
             self._reset_pending = False
             self._reprobe = False
             self._begin_config()
-        if self._state == "enter_config":
-            if not self._wait(t_ns, self._wait_ns):
+            if self._wait_ns:
+                self._collect_at(t_ns + self._wait_ns)
                 return None
+            state = "enter_config"
+        if state == "enter_config":
             self._write_config()
             self.regmap.write("OPR_MODE", self.mode)
             self._state = "wait_op"
-            self._ready_ns = t_ns + self.config_to_op_ns + self.switch_margin_ns
+            self._collect_at(t_ns + self.config_to_op_ns + self.switch_margin_ns)
             return None
-        if self._state == "wait_op":
-            if self._ready_ns is not None and t_ns < self._ready_ns:
-                return None
+        if state == "wait_op":
             self._state = "run"
             self._ever_configured = True
-        return self._collect(t_ns)
+        return self._read_burst(t_ns)
 
-    def _collect(self, t_ns: int) -> Bno055Sample:
+    def _read_burst(self, t_ns: int) -> Bno055Sample:
         raw = self.regmap.read_block("ACC_DATA_X", BURST_LEN)
         sample = decode_burst(raw, self.unit_sel, t_ns)
         suspect = False

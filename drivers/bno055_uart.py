@@ -1,7 +1,8 @@
 """BNO055 UART protocol as a register transport ([BNO-DS p94], [LNX-bno055-ser]).
 
 Sources: the Bosch BNO055 datasheet BST-BNO055-DS000-14 rev 1.4, p94 [BNO-DS p94], and the
-Linux serdev driver ``drivers/iio/imu/bno055/bno055_ser_core.c`` [LNX-bno055-ser].
+Linux serdev driver ``drivers/iio/imu/bno055/bno055_ser_core.c`` [LNX-bno055-ser]. The frame
+bytes, status codes and limits are in ``chips/bno055.py``, shared with the device model.
 
 Frames (115200 bit/s 8N1, at most 128 data bytes per command):
 
@@ -54,26 +55,21 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+from chips.bno055 import REG_SYS_TRIGGER as SYS_TRIGGER_ADDR
+from chips.bno055 import SYS_TRIGGER_RST_SYS as RST_SYS
+from chips.bno055 import UART_CMD_READ as CMD_READ
+from chips.bno055 import UART_CMD_WRITE as CMD_WRITE
+from chips.bno055 import UART_MAX_LEN as MAX_LEN
+from chips.bno055 import UART_REPLY_READ as REPLY_READ
+from chips.bno055 import UART_REPLY_STATUS as REPLY_STATUS
+from chips.bno055 import UART_START as START
+from chips.bno055 import UART_STATUS_NAMES as STATUS_NAMES
+from chips.bno055 import UART_WRITE_SUCCESS as WRITE_SUCCESS
 from hal.errors import BusTimeoutError, HalError
 from hal.regmap import RegisterAccessError
 
-START = 0xAA
-CMD_WRITE = 0x00
-CMD_READ = 0x01
-REPLY_READ = 0xBB
-REPLY_STATUS = 0xEE
-MAX_LEN = 128  # bytes per read or write [BNO-DS p94]
+# frame bytes, status codes and limits: ``chips/bno055.py``
 REPLY_TIMEOUT_NS = 100_000_000  # Linux reply timeout [LNX-bno055-ser]
-SYS_TRIGGER_ADDR = 0x3F
-RST_SYS = 0x20
-
-WRITE_SUCCESS = 0x01
-STATUS_NAMES = {
-    0x01: "WRITE_SUCCESS", 0x02: "READ_FAIL", 0x03: "WRITE_FAIL",
-    0x04: "REGMAP_INVALID_ADDRESS", 0x05: "REGMAP_WRITE_DISABLED", 0x06: "WRONG_START_BYTE",
-    0x07: "BUS_OVER_RUN_ERROR", 0x08: "MAX_LENGTH_ERROR", 0x09: "MIN_LENGTH_ERROR",
-    0x0A: "RECEIVE_CHARACTER_TIMEOUT",
-}
 
 
 class Bno055UartError(HalError):

@@ -72,7 +72,9 @@ import math
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
+
+from pydantic import Field, ValidationInfo, model_validator
 
 from chips.bq769x0 import (
     ADC_EN,
@@ -145,7 +147,7 @@ from chips.bq769x0 import (
 from chips.bq769x0 import CC_LSB_V as _CHIP_CC_LSB_V
 from chips.bq769x0 import GAIN_BASE_UV as _CHIP_GAIN_BASE_UV
 from chips.bq769x0 import TS_LSB_V as _CHIP_TS_LSB_V
-from drivers.base import Driver, DriverError
+from drivers.base import Driver, DriverError, DriverParams, Sample
 from hal.errors import CrcError, WrongDeviceError
 from hal.regmap import PerByteCrc8Framing, Reg, RegisterMap, RegisterTransport, register_transport
 
@@ -325,16 +327,21 @@ class TempModel:
     die_slope_v_per_c: float = DIE_SLOPE_V_PER_C  # UNVERIFIED
 
     @staticmethod
-    def from_params(p: dict[str, Any]) -> TempModel:
+    def from_params(p: Bq769x0.Params) -> TempModel:
+        """The params' figures; each one not given is the module's (read now, so a test
+        that flips a module constant reaches the driver)."""
+        def pick(value: float | None, default: float) -> float:
+            return default if value is None else value
+
         return TempModel(
-            lsb_v=float(p.get("ts_lsb_v", TS_LSB_V)),
-            pullup_ohm=float(p.get("ts_pullup_ohm", TS_PULLUP_OHM)),
-            vref_v=float(p.get("ts_vref_v", TS_VREF_V)),
-            r25_ohm=float(p.get("ntc_r25_ohm", NTC_R25_OHM)),
-            beta_k=float(p.get("ntc_beta", NTC_BETA_K)),
-            t25_c=float(p.get("ntc_t25_c", NTC_T25_C)),
-            die_v25_v=float(p.get("die_v25_v", DIE_V25_V)),
-            die_slope_v_per_c=float(p.get("die_slope_v_per_c", DIE_SLOPE_V_PER_C)),
+            lsb_v=pick(p.ts_lsb_v, TS_LSB_V),
+            pullup_ohm=pick(p.ts_pullup_ohm, TS_PULLUP_OHM),
+            vref_v=pick(p.ts_vref_v, TS_VREF_V),
+            r25_ohm=pick(p.ntc_r25_ohm, NTC_R25_OHM),
+            beta_k=pick(p.ntc_beta, NTC_BETA_K),
+            t25_c=pick(p.ntc_t25_c, NTC_T25_C),
+            die_v25_v=pick(p.die_v25_v, DIE_V25_V),
+            die_slope_v_per_c=pick(p.die_slope_v_per_c, DIE_SLOPE_V_PER_C),
         )
 
     def ntc_c(self, adc: int) -> float:
@@ -395,13 +402,12 @@ _TS_Q = re.compile(r"ts(\d+)_c")
 
 
 @dataclass(frozen=True, slots=True)
-class Bq769x0Sample:
+class Bq769x0Sample(Sample):
     """One 250 ms conversion. ``cell_v`` holds only the cells in use (index 0 = cell 1,
     the bottom cell), ``current_a`` is + = discharge and None until the first CC reading,
-    ``temps_c`` one value per TS input (thermistor or die). ``cellN_v`` / ``tsN_c`` read
-    single entries (1-based)."""
+    ``temps_c`` one value per TS input (thermistor or die). ``quantity_value`` reads single
+    entries by the device model's names, ``cellN_v`` / ``tsN_c`` (1-based)."""
 
-    t_ns: int
     cell_v: tuple[float, ...]
     pack_v: float
     current_a: float | None
@@ -411,30 +417,38 @@ class Bq769x0Sample:
     chg_on: bool
     dsg_on: bool
 
-    def __getattr__(self, name: str) -> float:
-        m = _CELL_Q.fullmatch(name)
-        if m and 1 <= int(m.group(1)) <= len(self.cell_v):
-            return self.cell_v[int(m.group(1)) - 1]
-        m = _TS_Q.fullmatch(name)
-        if m and 1 <= int(m.group(1)) <= len(self.temps_c):
-            return self.temps_c[int(m.group(1)) - 1]
-        raise AttributeError(name)
+    def quantity_value(self, quantity: str) -> Any:
+        for pattern, values in ((_CELL_Q, self.cell_v), (_TS_Q, self.temps_c)):
+            m = pattern.fullmatch(quantity)
+            if m:
+                n = int(m.group(1))
+                if not 1 <= n <= len(values):
+                    raise KeyError(f"{quantity}: this sample has {len(values)}")
+                return values[n - 1]
+        return getattr(self, quantity)
+
+
+@dataclass
+class CrcErrorCount:
+    """Bad CRC frames seen by a retrying transport: every failed attempt, retried or not."""
+
+    frames: int = 0
 
 
 class _CrcRetryTransport:
-    """Retries reads whose CRC failed, counting each bad frame on the driver."""
+    """Retries reads whose CRC failed, counting each bad frame in ``count``."""
 
-    def __init__(self, inner: RegisterTransport, retries: int, owner: Bq769x0) -> None:
+    def __init__(self, inner: RegisterTransport, retries: int, count: CrcErrorCount) -> None:
         self.inner = inner
         self.retries = retries
-        self.owner = owner
+        self.count = count
 
     def read(self, addr: int, length: int) -> bytes:
         for attempt in range(self.retries + 1):
             try:
                 return self.inner.read(addr, length)
             except CrcError:
-                self.owner.crc_errors += 1
+                self.count.frames += 1
                 if attempt == self.retries:
                     raise
         raise AssertionError("unreachable")
@@ -444,89 +458,138 @@ class _CrcRetryTransport:
 
 
 class Bq769x0(Driver):
-    """The family driver; ``Bq76920``/``Bq76930``/``Bq76940`` fix the variant.
-
-    Params (board file): ``variant`` (only on this base class), ``cells``, ``cell_inputs``,
-    ``crc`` (True), ``crc_retries`` (3), ``rsense_ohm`` (0.001), ``cc_sign`` (-1),
-    ``ov_v`` (3.65), ``ov_delay_s`` (2), ``uv_v`` (2.5), ``uv_delay_s`` (4), ``ocd_a`` (40),
-    ``ocd_delay_ms`` (320), ``scd_a`` (100), ``scd_delay_us`` (200), ``rsns`` (auto),
-    ``delay_dis`` (False), ``temp_source`` ("external" | "die"), thermistor/die params of
-    ``TempModel``, ``bat_offset_cells``, ``fets_on_start`` (False), ``cc_timeout_polls`` (8),
-    ``stuck_frames`` (0 = off).
-    """
+    """The family driver; a chip's subclass (``Bq76920``/``Bq76930``/``Bq76940``) names the
+    variant by its ``compatible`` string, the one way to choose it."""
 
     compatible: ClassVar[tuple[str, ...]] = ()
-    VARIANT: ClassVar[str | None] = None
     default_rate_hz: ClassVar[float] = 4.0  # one conversion per 250 ms [NuttX]
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params. Checked against the variant of the driver class that
+        validates them (the cell count, the VC inputs), and the protection settings
+        against the chip's tables, so a bad one is refused at load time."""
+
+        #: cells on this monitor (default: every VC input of the variant)
+        cells: int | None = Field(None, ge=3, le=15)
+        #: 1-based VC inputs holding a cell (default: ``default_cell_inputs``)
+        cell_inputs: tuple[int, ...] | None = None
+        #: the part is a CRC part (a factory option that cannot be turned off)
+        crc: bool = True
+        #: re-reads of a frame whose CRC failed
+        crc_retries: int = Field(3, ge=0)
+        #: current sense resistor (ohm)
+        rsense_ohm: float = Field(0.001, gt=0)
+        #: sign of the coulomb counter: -1 makes discharge current positive
+        cc_sign: Literal[-1, 1] = -1
+        #: cell overvoltage trip (V) and its delay (s, one of ``OV_DELAY_S``)
+        ov_v: float = Field(3.65, gt=0)
+        ov_delay_s: float = 2
+        #: cell undervoltage trip (V) and its delay (s, one of ``UV_DELAY_S``)
+        uv_v: float = Field(2.5, gt=0)
+        uv_delay_s: float = 4
+        #: overcurrent in discharge (A) and its delay (ms, ``OCD_DELAY_MS``)
+        ocd_a: float = Field(40.0, gt=0)
+        ocd_delay_ms: float = 320
+        #: short circuit in discharge (A) and its delay (us, ``SCD_DELAY_US``)
+        scd_a: float = Field(100.0, gt=0)
+        scd_delay_us: float = 200
+        #: the PROTECT1 RSNS bit (None: the one whose thresholds fit best)
+        rsns: Literal[0, 1] | None = None
+        #: SYS_CTRL2 DELAY_DIS (the chip's protection delays disabled)
+        delay_dis: bool = False
+        #: what the TS inputs measure: an external thermistor or the die
+        temp_source: Literal["external", "die"] = "external"
+        #: thermistor and die figures of ``TempModel`` (None: the module's)
+        ts_lsb_v: float | None = Field(None, gt=0)
+        ts_pullup_ohm: float | None = Field(None, gt=0)
+        ts_vref_v: float | None = Field(None, gt=0)
+        ntc_r25_ohm: float | None = Field(None, gt=0)
+        ntc_beta: float | None = Field(None, gt=0)
+        ntc_t25_c: float | None = None
+        die_v25_v: float | None = None
+        die_slope_v_per_c: float | None = None
+        #: the "#Cells" of V_BAT = 4 x GAIN x ADC + #Cells x OFFSET (UNVERIFIED; default
+        #: ``cells``)
+        bat_offset_cells: int | None = Field(None, ge=0)
+        #: close CHG and DSG at start
+        fets_on_start: bool = False
+        #: collections without CC_READY that mark the chip's scheduler stopped (stuck)
+        cc_timeout_polls: int = Field(8, ge=1)
+        #: identical cell frames in a row that mark the output stuck (0 = off: a resting
+        #: pack legitimately repeats)
+        stuck_frames: int = Field(0, ge=0)
+
+        @model_validator(mode="after")
+        def _fits_chip(self, info: ValidationInfo) -> Bq769x0.Params:
+            driver = (info.context or {}).get("driver")
+            if driver is not None and driver.compatible:
+                v = variant_for(driver.compatible[0])
+                if self.cells is not None and self.cells > v.inputs:
+                    raise ValueError(f"cells {self.cells}: a {v.compatible} has {v.inputs} "
+                                     "inputs")
+                self.cell_inputs_for(v)
+            choose_current_protection(self.scd_a * self.rsense_ohm * 1e3,
+                                      self.ocd_a * self.rsense_ohm * 1e3, self.rsns)
+            _delay_index(SCD_DELAY_US, self.scd_delay_us, "scd_delay_us")
+            _delay_index(OCD_DELAY_MS, self.ocd_delay_ms, "ocd_delay_ms")
+            _delay_index(OV_DELAY_S, self.ov_delay_s, "ov_delay_s")
+            _delay_index(UV_DELAY_S, self.uv_delay_s, "uv_delay_s")
+            return self
+
+        def cell_inputs_for(self, v: Variant) -> tuple[int, ...]:
+            """The VC inputs holding a cell, sorted; ValueError when they do not fit ``v``."""
+            cells = v.inputs if self.cells is None else self.cells
+            inputs = (self.cell_inputs if self.cell_inputs is not None
+                      else default_cell_inputs(v, cells))
+            if (len(inputs) != cells or len(set(inputs)) != cells
+                    or not all(1 <= i <= v.inputs for i in inputs)):
+                raise ValueError(f"cell_inputs {inputs} must be {cells} distinct inputs in "
+                                 f"1..{v.inputs}")
+            return tuple(sorted(inputs))
+
+    def __init__(self, name: str, handle: Any,
+                 params: Bq769x0.Params | dict[str, Any] | None = None) -> None:
+        if not self.compatible:
+            raise DriverError(f"{name}: the BQ769x0 family class has no variant; use "
+                              "Bq76920, Bq76930 or Bq76940")
         super().__init__(name, handle, params)
-        p = self.params
-        key = p.get("variant", self.VARIANT)
-        if key is None:
-            raise DriverError(f"{name}: BQ769x0 needs a variant (bq76920/30/40)")
-        self.variant = variant_for(str(key))
-        if (self.VARIANT is not None
-                and self.variant.compatible != variant_for(self.VARIANT).compatible):
-            raise DriverError(f"{name}: variant {key} does not match {self.VARIANT}")
+        p: Bq769x0.Params = self.p
+        self.variant = variant_for(self.compatible[0])
         v = self.variant
-        self.cells = int(p.get("cells", v.inputs))
-        try:
-            inputs = p.get("cell_inputs")
-            self.cell_inputs = (tuple(int(i) for i in inputs) if inputs is not None
-                                else default_cell_inputs(v, self.cells))
-        except ValueError as exc:
-            raise DriverError(f"{name}: {exc}") from None
-        if (len(self.cell_inputs) != self.cells or len(set(self.cell_inputs)) != self.cells
-                or not all(1 <= i <= v.inputs for i in self.cell_inputs)):
-            raise DriverError(f"{name}: cell_inputs {self.cell_inputs} must be {self.cells} "
-                              f"distinct inputs in 1..{v.inputs}")
-        self.cell_inputs = tuple(sorted(self.cell_inputs))
-        self.crc = bool(p.get("crc", True))
-        self.crc_retries = int(p.get("crc_retries", 3))
-        self.rsense_ohm = float(p.get("rsense_ohm", 0.001))
-        if self.rsense_ohm <= 0:
-            raise DriverError(f"{name}: rsense_ohm must be > 0")
-        self.cc_sign = -1 if int(p.get("cc_sign", -1)) < 0 else 1
-        self.bat_offset_cells = int(p.get("bat_offset_cells", self.cells))
-        self.temp_source = str(p.get("temp_source", "external"))
-        if self.temp_source not in ("external", "die"):
-            raise DriverError(f"{name}: temp_source must be external or die")
+        self.cells = v.inputs if p.cells is None else p.cells
+        self.cell_inputs = p.cell_inputs_for(v)
+        self.crc = p.crc
+        self.crc_retries = p.crc_retries
+        self.rsense_ohm = p.rsense_ohm
+        self.cc_sign = p.cc_sign
+        self.bat_offset_cells = self.cells if p.bat_offset_cells is None else p.bat_offset_cells
+        self.temp_source = p.temp_source
         self.temp_model = TempModel.from_params(p)
         self._ntc_step: float | None = None
-        self.cc_timeout_polls = int(p.get("cc_timeout_polls", 8))
-        self.stuck_frames = int(p.get("stuck_frames", 0))
+        self.cc_timeout_polls = p.cc_timeout_polls
+        self.stuck_frames = p.stuck_frames
         # protection from params; OV/UV are encoded once the chip's gain is known
-        self.ov_v = float(p.get("ov_v", 3.65))
-        self.uv_v = float(p.get("uv_v", 2.5))
-        self.delay_dis = bool(p.get("delay_dis", False))
-        try:
-            self.rsns, self._scd_i, self._ocd_i = choose_current_protection(
-                float(p.get("scd_a", 100.0)) * self.rsense_ohm * 1e3,
-                float(p.get("ocd_a", 40.0)) * self.rsense_ohm * 1e3,
-                None if p.get("rsns") is None else int(p["rsns"]))
-            self._scd_delay_i = _delay_index(SCD_DELAY_US, float(p.get("scd_delay_us", 200)),
-                                             "scd_delay_us")
-            self._ocd_delay_i = _delay_index(OCD_DELAY_MS, float(p.get("ocd_delay_ms", 320)),
-                                             "ocd_delay_ms")
-            self._ov_delay_i = _delay_index(OV_DELAY_S, float(p.get("ov_delay_s", 2)),
-                                            "ov_delay_s")
-            self._uv_delay_i = _delay_index(UV_DELAY_S, float(p.get("uv_delay_s", 4)),
-                                            "uv_delay_s")
-        except ValueError as exc:
-            raise DriverError(f"{name}: {exc}") from None
+        self.ov_v = p.ov_v
+        self.uv_v = p.uv_v
+        self.delay_dis = p.delay_dis
+        # the params' validator has checked that these fit the chip's tables
+        self.rsns, self._scd_i, self._ocd_i = choose_current_protection(
+            p.scd_a * self.rsense_ohm * 1e3, p.ocd_a * self.rsense_ohm * 1e3, p.rsns)
+        self._scd_delay_i = _delay_index(SCD_DELAY_US, p.scd_delay_us, "scd_delay_us")
+        self._ocd_delay_i = _delay_index(OCD_DELAY_MS, p.ocd_delay_ms, "ocd_delay_ms")
+        self._ov_delay_i = _delay_index(OV_DELAY_S, p.ov_delay_s, "ov_delay_s")
+        self._uv_delay_i = _delay_index(UV_DELAY_S, p.uv_delay_s, "uv_delay_s")
         framing = PerByteCrc8Framing() if self.crc else None
-        self.crc_errors = 0
+        self.crc_count = CrcErrorCount()
         self.regmap = RegisterMap(
             _CrcRetryTransport(register_transport(handle, framing=framing), self.crc_retries,
-                               self),
+                               self.crc_count),
             registers(v), byte_order="big", name=name)
         self.gain_uv: int | None = None
         self.offset_mv: int | None = None
         self.balance_mask = 0
-        on = bool(p.get("fets_on_start", False))
+        on = p.fets_on_start
         self._fet_cmd = (on, on)
-        self._ready_ns: int | None = None
         self._current_a: float | None = None
         self._cc_missing = 0
         self._last_frame: bytes | None = None
@@ -601,7 +664,6 @@ class Bq769x0(Driver):
                     "SYS_CTRL1", "SYS_CTRL2"):
             self.regmap.write(reg, want[reg])
         self._write_balance(self.balance_mask)
-        self._ready_ns = None
         self._cc_missing = 0
         self._same_frames = 0
         self.health.stuck = False
@@ -655,20 +717,36 @@ class Bq769x0(Driver):
         for shut in (0b00, SHUT_B, SHUT_A):
             self.regmap.write("SYS_CTRL1", base | shut)
         self.health.present = False
-        self._ready_ns = None
+        self._restart_cycle()
+
+    @property
+    def crc_errors(self) -> int:
+        """Bad CRC frames so far (every failed attempt, retried or not)."""
+        return self.crc_count.frames
 
     def on_alert(self, t_ns: int) -> None:
         """The ALERT GPIO rose: collect (and read SYS_STAT) on the next poll."""
-        if self._ready_ns is not None and t_ns < self._ready_ns:
-            self._ready_ns = t_ns
+        ready = self.ready_ns
+        if ready is not None and t_ns < ready:
+            self._collect_at(t_ns)
 
     # measure / collect ---------------------------------------------------------------------
-    def _step(self, t_ns: int) -> Bq769x0Sample | None:
-        if self._ready_ns is None:
-            self._ready_ns = t_ns + ADC_PERIOD_NS  # the first conversion after ADC_EN
-            return None
-        if t_ns < self._ready_ns:
-            return None
+    # The chip's scheduler converts every ADC_PERIOD_NS on its own once ADC_EN is set: the
+    # cycle is measured once (the first conversion), then collected on that 250 ms grid.
+    def _measure(self, t_ns: int) -> int:
+        return t_ns + ADC_PERIOD_NS  # the first conversion after ADC_EN
+
+    def _next_ready(self, t_ns: int) -> int:
+        # the first grid point after t_ns, counted from the conversion just collected
+        ready = self.ready_ns
+        assert ready is not None
+        return ready + ((t_ns - ready) // ADC_PERIOD_NS + 1) * ADC_PERIOD_NS
+
+    def _on_error(self, t_ns: int) -> None:
+        """A failed step loses nothing: the result registers hold the conversion until the
+        next one, so the next poll collects again."""
+
+    def _collect(self, t_ns: int) -> Bq769x0Sample:
         assert self.gain_uv is not None and self.offset_mv is not None
         stat = self.regmap.read("SYS_STAT")
         clear = 0
@@ -698,8 +776,6 @@ class Bq769x0(Driver):
             self.fault_counts[k] += 1
         self._current_a = current
         self._watch_stuck(bool(stat & CC_READY), vc + ts + bat.to_bytes(2, "big"))
-        n = (t_ns - self._ready_ns) // ADC_PERIOD_NS + 1
-        self._ready_ns += n * ADC_PERIOD_NS
         gain, off = self.gain_uv, self.offset_mv
         cell_v = tuple(cell_voltage_v(int.from_bytes(vc[2 * (i - 1):2 * i], "big"), gain, off)
                        for i in self.cell_inputs)
@@ -741,18 +817,15 @@ class Bq76920(Bq769x0):
     """BQ76920: 5 cells, CELLBAL1, TS1."""
 
     compatible: ClassVar[tuple[str, ...]] = ("ti,bq76920",)
-    VARIANT: ClassVar[str | None] = "ti,bq76920"
 
 
 class Bq76930(Bq769x0):
     """BQ76930: 10 cells, CELLBAL1-2, TS1-2."""
 
     compatible: ClassVar[tuple[str, ...]] = ("ti,bq76930",)
-    VARIANT: ClassVar[str | None] = "ti,bq76930"
 
 
 class Bq76940(Bq769x0):
     """BQ76940: 15 cells, CELLBAL1-3, TS1-3."""
 
     compatible: ClassVar[tuple[str, ...]] = ("ti,bq76940",)
-    VARIANT: ClassVar[str | None] = "ti,bq76940"

@@ -44,16 +44,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
-from drivers.base import Driver, DriverError
+from pydantic import Field
+
+from drivers.base import Driver, DriverError, DriverParams, Sample
 
 PATHS = ("primary", "secondary", "both")
 
 
 @dataclass(frozen=True, slots=True)
-class BrakeValveSample:
-    t_ns: int
+class BrakeValveSample(Sample):
     pressure_switch: float  # 1.0 = brake line pressurised
     primary_applied: bool
     secondary_applied: bool
@@ -69,16 +70,29 @@ class BrakeValve(Driver):
     default_rate_hz: ClassVar[float] = 100.0
     recheck_period_ns: ClassVar[int] = 100_000_000  # outputs are safety-relevant: 10 Hz
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: the valve and switch polarities, the start state, timeouts."""
+
+        #: a de-energised valve applies the brake (fail-safe valves)
+        deenergised_applies: bool = True
+        #: the pressure switch reads high when the brake is applied
+        switch_active_high: bool = True
+        #: the command the outputs take at probe
+        initial_state: Literal["released", "applied"] = "released"
+        #: the switch must confirm an apply within this (ms)
+        confirm_timeout_ms: float = Field(250.0, gt=0)
+        #: the switch must confirm a release within this (ms)
+        release_timeout_ms: float = Field(400.0, gt=0)
+
+    def __init__(self, name: str, handle: Any,
+                 params: BrakeValve.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.deenergised_applies = bool(p.get("deenergised_applies", True))
-        self.switch_active_high = bool(p.get("switch_active_high", True))
-        self.initial_state = str(p.get("initial_state", "released"))
-        if self.initial_state not in ("released", "applied"):
-            raise ValueError(f"{name}: initial_state must be 'released' or 'applied'")
-        self.confirm_timeout_ns = int(float(p.get("confirm_timeout_ms", 250.0)) * 1e6)
-        self.release_timeout_ns = int(float(p.get("release_timeout_ms", 400.0)) * 1e6)
+        p: BrakeValve.Params = self.p
+        self.deenergised_applies = p.deenergised_applies
+        self.switch_active_high = p.switch_active_high
+        self.initial_state = p.initial_state
+        self.confirm_timeout_ns = int(p.confirm_timeout_ms * 1e6)
+        self.release_timeout_ns = int(p.release_timeout_ms * 1e6)
         self.lines: list[Any] = list(handle) if isinstance(handle, Sequence) else []
         self.command = "release" if self.initial_state == "released" else "both"
         self.nominal = False
@@ -169,7 +183,7 @@ class BrakeValve(Driver):
     def _config_ok(self) -> bool:
         return self._outputs_ok()
 
-    def _step(self, t_ns: int) -> BrakeValveSample:
+    def _collect(self, t_ns: int) -> BrakeValveSample:
         if self._stamp_pending:
             self.command_t_ns = t_ns
             self._stamp_pending = False

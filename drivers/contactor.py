@@ -12,12 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from drivers.base import Driver, DriverError
+from pydantic import Field
+
+from drivers.base import Driver, DriverError, DriverParams, Sample
 
 
 @dataclass(frozen=True, slots=True)
-class ContactorSample:
-    t_ns: int
+class ContactorSample(Sample):
     commanded_closed: bool
     closed: float  # auxiliary contact: 1.0 closed, 0.0 open
     mismatch: bool  # the auxiliary contact disagrees with the coil past the settle time
@@ -28,13 +29,23 @@ class Contactor(Driver):
     default_rate_hz = 50
     recheck_period_ns: ClassVar[int] = 10**12  # nothing to re-check: no configuration
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params."""
+
+        #: the auxiliary contact must follow the coil within this (ms)
+        settle_ms: float = Field(50.0, ge=0)
+        #: the coil state commanded at start
+        initially_closed: bool = True
+
+    def __init__(self, name: str, handle: Any,
+                 params: Contactor.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
         if not isinstance(handle, list | tuple) or len(handle) != 2:
             raise DriverError(f"{name}: needs two GPIO lines (coil, auxiliary contact)")
         self.coil, self.aux = handle
-        self.settle_ns = int(float(self.params.get("settle_ms", 50)) * 1e6)
-        self.initially_closed = bool(self.params.get("initially_closed", True))
+        p: Contactor.Params = self.p
+        self.settle_ns = int(p.settle_ms * 1e6)
+        self.initially_closed = p.initially_closed
         self.commanded = self.initially_closed
         self._changed_ns: int | None = None
         self.mismatches = 0
@@ -52,7 +63,7 @@ class Contactor(Driver):
             self._changed_ns = t_ns
         self.coil.set(self.commanded)
 
-    def _step(self, t_ns: int) -> ContactorSample:
+    def _collect(self, t_ns: int) -> ContactorSample:
         aux = bool(self.aux.get())
         settled = self._changed_ns is None or t_ns - self._changed_ns >= self.settle_ns
         mismatch = settled and aux != self.commanded

@@ -31,9 +31,11 @@ output: ``stuck_after`` polls with an identical oversampled raw sum (0 disables)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
-from drivers.base import Driver, DriverError
+from pydantic import Field, model_validator
+
+from drivers.base import Driver, DriverError, DriverParams, Sample
 
 
 class LoopFaultError(DriverError):
@@ -45,8 +47,7 @@ class LoopFaultError(DriverError):
 
 
 @dataclass(frozen=True, slots=True)
-class SptwSample:
-    t_ns: int
+class SptwSample(Sample):
     pressure_pa: float
     signal: float  # loop current in A (current output) or output voltage in V (voltage output)
     raw: float  # mean ADC counts of this poll
@@ -58,28 +59,55 @@ class FestoSptw(Driver):
     #: known (UNVERIFIED) and pressure in the module changes over seconds
     default_rate_hz: ClassVar[float] = 20.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params, every one UNVERIFIED (see the module docstring)."""
+
+        #: ``current``: 4-20 mA across a shunt; ``voltage``: 0-10 V through a divider
+        output: Literal["current", "voltage"] = "current"
+        #: the 4-20 mA loop's shunt to ground (ohm)
+        shunt_ohm: float = Field(75.0, gt=0)
+        #: V_pin / V_out of the 0-10 V output's divider
+        divider_ratio: float = Field(0.15, gt=0, le=1)
+        #: the transmitter's pressure range (Pa)
+        pmin_pa: float = 0.0
+        pmax_pa: float = 200_000.0
+        #: NE 43 style loop current thresholds (A)
+        open_loop_a: float = 3.6e-3
+        under_range_a: float = 3.8e-3
+        over_range_a: float = 20.5e-3
+        failure_high_a: float = 21.0e-3
+        #: the 0-10 V output's over-range threshold (V)
+        over_range_v: float = 10.5
+        #: raw conversions averaged per poll
+        oversample: int = Field(4, ge=1)
+        #: a reading this close to an ADC rail (counts) is a wiring fault
+        rail_margin_counts: int = Field(2, ge=0)
+        #: identical oversampled sums in a row that mark the output stuck (0 = off)
+        stuck_after: int = Field(100, ge=0)
+
+        @model_validator(mode="after")
+        def _range(self) -> FestoSptw.Params:
+            if self.pmax_pa <= self.pmin_pa:
+                raise ValueError("pmax_pa must exceed pmin_pa")
+            return self
+
+    def __init__(self, name: str, handle: Any,
+                 params: FestoSptw.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.output = str(p.get("output", "current"))
-        if self.output not in ("current", "voltage"):
-            raise DriverError(f"{name}: output must be 'current' or 'voltage'")
-        self.shunt_ohm = float(p.get("shunt_ohm", 75.0))
-        self.divider_ratio = float(p.get("divider_ratio", 0.15))
-        self.pmin_pa = float(p.get("pmin_pa", 0.0))
-        self.pmax_pa = float(p.get("pmax_pa", 200_000.0))
-        self.open_loop_a = float(p.get("open_loop_a", 3.6e-3))
-        self.under_range_a = float(p.get("under_range_a", 3.8e-3))
-        self.over_range_a = float(p.get("over_range_a", 20.5e-3))
-        self.failure_high_a = float(p.get("failure_high_a", 21.0e-3))
-        self.over_range_v = float(p.get("over_range_v", 10.5))
-        self.oversample = int(p.get("oversample", 4))
-        self.rail_margin_counts = int(p.get("rail_margin_counts", 2))
-        self.stuck_after = int(p.get("stuck_after", 100))
-        if self.pmax_pa <= self.pmin_pa:
-            raise DriverError(f"{name}: pmax_pa must exceed pmin_pa")
-        if self.oversample < 1 or self.shunt_ohm <= 0 or not 0 < self.divider_ratio <= 1:
-            raise DriverError(f"{name}: oversample, shunt_ohm or divider_ratio out of range")
+        p: FestoSptw.Params = self.p
+        self.output = p.output
+        self.shunt_ohm = p.shunt_ohm
+        self.divider_ratio = p.divider_ratio
+        self.pmin_pa = p.pmin_pa
+        self.pmax_pa = p.pmax_pa
+        self.open_loop_a = p.open_loop_a
+        self.under_range_a = p.under_range_a
+        self.over_range_a = p.over_range_a
+        self.failure_high_a = p.failure_high_a
+        self.over_range_v = p.over_range_v
+        self.oversample = p.oversample
+        self.rail_margin_counts = p.rail_margin_counts
+        self.stuck_after = p.stuck_after
         self.bits = int(handle.bits)
         self.volts_per_count = float(handle.volts_per_count)
         self.full_counts = (1 << self.bits) - 1
@@ -123,7 +151,7 @@ class FestoSptw(Driver):
         return None
 
     # driver -------------------------------------------------------------------------------
-    def _measure(self) -> tuple[int, float, float]:
+    def _read_signal(self) -> tuple[int, float, float]:
         total = sum(int(self.handle.read_raw()) for _ in range(self.oversample))
         mean = total / self.oversample
         signal = self.signal_from_counts(mean)
@@ -144,18 +172,18 @@ class FestoSptw(Driver):
             raise DriverError(
                 f"{self.name}: the fault threshold maps to {top:.3f} V, above the ADC full scale "
                 f"{full_scale_v:.3f} V: shunt or divider too large to see a fault")
-        self._measure()
+        self._read_signal()
 
     def _configure(self) -> None:
         self._last_raw_sum = None
         self._same_count = 0
 
     def _config_ok(self) -> bool:
-        self._measure()
+        self._read_signal()
         return True
 
-    def _step(self, t_ns: int) -> SptwSample:
-        total, mean, signal = self._measure()
+    def _collect(self, t_ns: int) -> SptwSample:
+        total, mean, signal = self._read_signal()
         if self.stuck_after > 0:
             self._same_count = self._same_count + 1 if total == self._last_raw_sum else 0
             self._last_raw_sum = total

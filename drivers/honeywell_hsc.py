@@ -55,6 +55,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from pydantic import Field, field_validator, model_validator
+
 from chips.honeywell_hsc import (
     BRIDGE_BITS,
     BRIDGE_MASK,
@@ -70,7 +72,7 @@ from chips.honeywell_hsc import (
 )
 from chips.honeywell_hsc import TEMP_MIN_C as _CHIP_TEMP_MIN_C
 from chips.honeywell_hsc import TEMP_SPAN_C as _CHIP_TEMP_SPAN_C
-from drivers.base import Driver, DriverError
+from drivers.base import Driver, DriverError, DriverParams, Sample
 from hal.errors import WrongDeviceError
 from hal.i2c import I2cDevice
 
@@ -139,8 +141,7 @@ def counts_to_temperature(counts11: int) -> float:
 
 
 @dataclass(frozen=True, slots=True)
-class HscSample:
-    t_ns: int
+class HscSample(Sample):
     pressure_pa: float
     temperature_c: float | None
 
@@ -151,26 +152,57 @@ class HoneywellHsc(Driver):
     #: tube pressure alarms; well under the part's ~1 kHz update rate
     default_rate_hz: ClassVar[float] = 100.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: the part's transfer function and pressure range."""
+
+        #: calibration letter of the part number (a key of ``TRANSFER_FUNCTIONS``)
+        transfer_function: str = "A"
+        #: pressure range code of the part number (a key of ``RANGES``), unless
+        #: ``pmin_pa`` and ``pmax_pa`` give the range
+        range: str = "030PA"
+        pmin_pa: float | None = None
+        pmax_pa: float | None = None
+        #: read the 4-byte frame with the temperature (else the 2-byte one)
+        read_temperature: bool = True
+        #: bridge counts a probe reading may lie outside the output span
+        probe_margin_counts: int = Field(328, ge=0)
+        #: identical bridge counts in a row that mark the output stuck (0 = off)
+        stuck_after: int = Field(0, ge=0)
+
+        @field_validator("transfer_function")
+        @classmethod
+        def _known_transfer_function(cls, v: str) -> str:
+            if v.upper() not in TRANSFER_FUNCTIONS:
+                raise ValueError(f"transfer_function {v.upper()!r} not in "
+                                 f"{sorted(TRANSFER_FUNCTIONS)}")
+            return v.upper()
+
+        @model_validator(mode="after")
+        def _range_known(self) -> HoneywellHsc.Params:
+            if self.range.upper() not in RANGES and (self.pmin_pa is None or self.pmax_pa is None):
+                raise ValueError(f"range {self.range.upper()!r} unknown; give pmin_pa and pmax_pa")
+            lo, hi = self.span_pa()
+            if hi <= lo:
+                raise ValueError("pmax_pa must exceed pmin_pa")
+            return self
+
+        def span_pa(self) -> tuple[float, float]:
+            """(pmin, pmax) in Pa: the params' own, else the range code's."""
+            pmin, pmax = RANGES.get(self.range.upper(), (0.0, 0.0))
+            return (pmin if self.pmin_pa is None else self.pmin_pa,
+                    pmax if self.pmax_pa is None else self.pmax_pa)
+
+    def __init__(self, name: str, handle: Any,
+                 params: HoneywellHsc.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.transfer_function = str(p.get("transfer_function", "A")).upper()
-        if self.transfer_function not in TRANSFER_FUNCTIONS:
-            raise DriverError(f"{name}: transfer_function {self.transfer_function!r} not in "
-                              f"{sorted(TRANSFER_FUNCTIONS)}")
+        p: HoneywellHsc.Params = self.p
+        self.transfer_function = p.transfer_function
         self.omin, self.omax = TRANSFER_FUNCTIONS[self.transfer_function]
-        rng = str(p.get("range", "030PA")).upper()
-        if rng not in RANGES and ("pmin_pa" not in p or "pmax_pa" not in p):
-            raise DriverError(f"{name}: range {rng!r} unknown; give pmin_pa and pmax_pa")
-        pmin, pmax = RANGES.get(rng, (0.0, 0.0))
-        self.pmin_pa = float(p.get("pmin_pa", pmin))
-        self.pmax_pa = float(p.get("pmax_pa", pmax))
-        if self.pmax_pa <= self.pmin_pa:
-            raise DriverError(f"{name}: pmax_pa must exceed pmin_pa")
-        self.read_temperature = bool(p.get("read_temperature", True))
+        self.pmin_pa, self.pmax_pa = p.span_pa()
+        self.read_temperature = p.read_temperature
         self.frame_len = 4 if self.read_temperature else 2
-        self.probe_margin = int(p.get("probe_margin_counts", 328))
-        self.stuck_after = int(p.get("stuck_after", 0))
+        self.probe_margin = p.probe_margin_counts
+        self.stuck_after = p.stuck_after
         self.reader = FrameReader(handle)
         self.not_ready_polls = 0
         self.last_frame: HscFrame | None = None
@@ -191,7 +223,7 @@ class HoneywellHsc(Driver):
         """Nothing to configure: the part takes no commands in normal mode [HON-I2C-TN]."""
 
     # measure ----------------------------------------------------------------------------------
-    def _step(self, t_ns: int) -> HscSample | None:
+    def _collect(self, t_ns: int) -> HscSample | None:
         frame = parse_frame(self.reader.read(self.frame_len))
         self.last_frame = frame
         if frame.status == STATUS_STALE:

@@ -52,7 +52,9 @@ conversion.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
+
+from pydantic import Field, field_validator, model_validator
 
 from chips.lm75a import (
     CONF_FAULT_QUEUE_SHIFT,
@@ -71,7 +73,7 @@ from chips.lm75a import (
     PTR_TOS,
     VARIANTS,
 )
-from drivers.base import Driver, DriverError
+from drivers.base import Driver, DriverParams, Sample
 from hal.errors import WrongDeviceError
 from hal.regmap import (
     POINTER_STRIDE,
@@ -113,8 +115,7 @@ def encode_limit(temp_c: float) -> int:
 
 
 @dataclass(frozen=True, slots=True)
-class Lm75aSample:
-    t_ns: int
+class Lm75aSample(Sample):
     temperature_c: float
 
 
@@ -123,29 +124,50 @@ class Lm75a(Driver):
     #: board temperature; well under the ~10/s conversion rate
     default_rate_hz: ClassVar[float] = 2.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: the format variant and the OS (overtemperature) output."""
+
+        #: temperature format (a key of ``VARIANTS``)
+        variant: str = "lm75a"
+        #: overtemperature shutdown threshold and its hysteresis (degC)
+        tos_c: float = 80.0
+        thyst_c: float = 75.0
+        #: OS output as a thermostat (comparator) or as a latched interrupt
+        os_mode: Literal["comparator", "interrupt"] = "comparator"
+        #: OS output polarity
+        os_active_high: bool = False
+        #: consecutive faults before OS trips (``FAULT_QUEUE_CODE``)
+        fault_queue: Literal[1, 2, 4, 6] = 2
+        #: the chip's conversion period; reads closer together repeat a value (s)
+        conversion_period_s: float = Field(0.1, ge=0)
+
+        @field_validator("variant")
+        @classmethod
+        def _known_variant(cls, v: str) -> str:
+            if v not in VARIANTS:
+                raise ValueError(f"variant {v!r} not in {sorted(VARIANTS)}")
+            return v
+
+        @model_validator(mode="after")
+        def _hysteresis_below_tos(self) -> Lm75a.Params:
+            if self.thyst_c > self.tos_c:
+                raise ValueError(f"thyst_c {self.thyst_c} above tos_c {self.tos_c}")
+            return self
+
+    def __init__(self, name: str, handle: Any,
+                 params: Lm75a.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.variant = str(p.get("variant", "lm75a"))
-        if self.variant not in VARIANTS:
-            raise DriverError(f"{name}: variant {self.variant!r} not in {sorted(VARIANTS)}")
-        self.tos_c = float(p.get("tos_c", 80.0))
-        self.thyst_c = float(p.get("thyst_c", 75.0))
-        if self.thyst_c > self.tos_c:
-            raise DriverError(f"{name}: thyst_c {self.thyst_c} above tos_c {self.tos_c}")
-        self.os_mode = str(p.get("os_mode", "comparator"))
-        if self.os_mode not in ("comparator", "interrupt"):
-            raise DriverError(f"{name}: os_mode must be comparator or interrupt")
-        self.os_active_high = bool(p.get("os_active_high", False))
-        self.fault_queue = int(p.get("fault_queue", 2))
-        if self.fault_queue not in FAULT_QUEUE_CODE:
-            raise DriverError(f"{name}: fault_queue={self.fault_queue} not in "
-                              f"{sorted(FAULT_QUEUE_CODE)}")
-        self.min_interval_ns = int(float(p.get("conversion_period_s", 0.1)) * 1e9)
+        p: Lm75a.Params = self.p
+        self.variant = p.variant
+        self.tos_c = p.tos_c
+        self.thyst_c = p.thyst_c
+        self.os_mode = p.os_mode
+        self.os_active_high = p.os_active_high
+        self.fault_queue = p.fault_queue
+        self.min_interval_ns = int(p.conversion_period_s * 1e9)
         self.shutdown = False
         self.regmap = RegisterMap(PointerTransport(register_transport(handle)), REGS,
                                   byte_order="big", name=name)
-        self._next_read_ns: int | None = None
 
     # identity and setup -------------------------------------------------------------------
     def _probe(self) -> None:
@@ -175,7 +197,6 @@ class Lm75a(Driver):
         self.regmap.write("tos", encode_limit(self.tos_c))
         self.regmap.write("thyst", encode_limit(self.thyst_c))
         self.regmap.write("conf", self.conf_byte())
-        self._next_read_ns = None
 
     def _config_ok(self) -> bool:
         return (self.regmap.read("conf") == self.conf_byte()
@@ -187,26 +208,35 @@ class Lm75a(Driver):
         While shut down, ``poll`` returns None without touching the bus."""
         self.shutdown = bool(on)
         self.regmap.write("conf", self.conf_byte())
-        self._next_read_ns = None
+        self._restart_cycle()
 
     def read_limits(self) -> tuple[float, float]:
         """(Tos, Thyst) in degC as the chip holds them."""
         return decode_limit(self.regmap.read("tos")), decode_limit(self.regmap.read("thyst"))
 
-    # measure --------------------------------------------------------------------------------
+    # measure / collect ----------------------------------------------------------------------
+    # The chip converts on its own and has no trigger: "measure" is waiting one conversion
+    # period, from the first poll after (re)configuration and then from each read.
     def _step(self, t_ns: int) -> Lm75aSample | None:
         if self.shutdown:
             return None
-        if self._next_read_ns is None:
-            # first read one conversion after (re)configuration: Temp may still hold the
-            # 0x0000 of a chip that has not finished its first conversion
-            self._next_read_ns = t_ns + self.min_interval_ns
-            return None
-        if t_ns < self._next_read_ns:
-            return None
+        return super()._step(t_ns)
+
+    def _measure(self, t_ns: int) -> int:
+        # the first read comes one conversion after (re)configuration: Temp may still hold
+        # the 0x0000 of a chip that has not finished its first conversion
+        return t_ns + self.min_interval_ns
+
+    def _collect(self, t_ns: int) -> Lm75aSample:
         word = self.regmap.read("temp")
-        self._next_read_ns = t_ns + self.min_interval_ns
         return Lm75aSample(t_ns=t_ns, temperature_c=decode_temperature(word, self.variant))
+
+    def _next_ready(self, t_ns: int) -> int:
+        return t_ns + self.min_interval_ns  # the next conversion, not the same one twice
+
+    def _on_error(self, t_ns: int) -> None:
+        """A failed read loses nothing: Temp still holds the last conversion, so the next
+        poll reads again without a new wait."""
 
     def resolution(self, quantity: str) -> float:
         if quantity == "temperature_c":

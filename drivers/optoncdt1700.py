@@ -45,7 +45,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
+
+from pydantic import Field
 
 from chips.optoncdt1700 import (
     BITS_PER_BYTE,
@@ -56,7 +58,7 @@ from chips.optoncdt1700 import (
     SPAN_FRACTION,
     START_FRACTION,
 )
-from drivers.base import Driver, DriverError
+from drivers.base import Driver, DriverError, DriverParams, Sample
 
 # the decoder's own scaling (module globals the mutation test flips) [ILD-MAN p58]
 SCALE = SPAN_FRACTION / DIGITAL_MAX_VALID  # 1.02 / 16368 of MR per digit
@@ -155,8 +157,9 @@ class FrameParser:
 
 
 @dataclass(frozen=True, slots=True)
-class Ild1700Sample:
-    t_ns: int
+class Ild1700Sample(Sample):
+    """``t_ns`` is the poll time minus the wire time of the latest frame."""
+
     distance_mm: float  # from SMR; NaN when status is not OK
     status: Ild1700Status
     digital: int  # the raw 14-bit value of the latest frame
@@ -173,25 +176,45 @@ class OptoNcdt1700(Driver):
     startup_ns: ClassVar[int] = 250_000_000  # the sensor boots ~200 ms before streaming
     default_rate_hz: ClassVar[float] = 100.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: the sensor's range and output rate, what a sample reports,
+        and the stream timeouts."""
+
+        #: the sensor's measuring range (mm; the 0..16368 digital span covers it)
+        measuring_range_mm: float = Field(50.0, gt=0)
+        #: values per second the sensor is set to stream
+        output_rate_hz: float = Field(FACTORY_RATE_HZ, gt=0)
+        #: a sample holds the latest value of the poll's frames, or their mean
+        report: Literal["latest", "mean"] = "latest"
+        #: the line's baud rate when the handle does not state one
+        baudrate: int = Field(FACTORY_BAUD, gt=0)
+        #: no bytes this long is one counted error, later silent polls stale (ns)
+        timeout_ns: int = Field(20_000_000, gt=0)
+        #: a gap this long in the stream marks a sensor restart (ns)
+        restart_gap_ns: int = Field(50_000_000, gt=0)
+        #: silence after which the sensor is reported lost (ns)
+        lost_timeout_ns: int = Field(1_000_000_000, gt=0)
+        #: identical valid frames in a row that mark the output stuck (0 = off)
+        stuck_after_frames: int = Field(250, ge=0)
+
+    def __init__(self, name: str, handle: Any,
+                 params: OptoNcdt1700.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.measuring_range_mm = float(p.get("measuring_range_mm", 50.0))
-        self.output_rate_hz = float(p.get("output_rate_hz", FACTORY_RATE_HZ))
-        self.report = str(p.get("report", "latest"))
-        if self.report not in ("latest", "mean"):
-            raise DriverError(f"{name}: report must be 'latest' or 'mean'")
-        baud = int(getattr(handle, "baudrate", p.get("baudrate", FACTORY_BAUD)))
+        p: OptoNcdt1700.Params = self.p
+        self.measuring_range_mm = p.measuring_range_mm
+        self.output_rate_hz = p.output_rate_hz
+        self.report = p.report
+        baud = int(getattr(handle, "baudrate", p.baudrate))
         self.baudrate = baud
         max_rate = baud / BITS_PER_BYTE / 2
         if self.output_rate_hz > max_rate:
             raise DriverError(f"{name}: {self.output_rate_hz} values/s do not fit {baud} baud "
                               f"(at most {max_rate:.0f}/s with 2-byte frames)")
         self.frame_wire_ns = int(2 * BITS_PER_BYTE * 1e9 / baud)
-        self.timeout_ns = int(p.get("timeout_ns", 20_000_000))
-        self.restart_gap_ns = int(p.get("restart_gap_ns", 50_000_000))
-        self.lost_timeout_ns = int(p.get("lost_timeout_ns", 1_000_000_000))
-        self.stuck_after_frames = int(p.get("stuck_after_frames", 250))
+        self.timeout_ns = p.timeout_ns
+        self.restart_gap_ns = p.restart_gap_ns
+        self.lost_timeout_ns = p.lost_timeout_ns
+        self.stuck_after_frames = p.stuck_after_frames
         self.stats = Ild1700Stats()
         self.parser = FrameParser(self.stats)
         self._last_data_ns: int | None = None
@@ -226,7 +249,7 @@ class OptoNcdt1700(Driver):
         return True
 
     # streaming --------------------------------------------------------------------------
-    def _step(self, t_ns: int) -> Ild1700Sample | None:
+    def _collect(self, t_ns: int) -> Ild1700Sample | None:
         data = self.handle.read_available()
         if not data:
             if self._last_data_ns is None:

@@ -47,18 +47,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
+
+from pydantic import Field, model_validator
 
 from chips.ssi_encoder import (
-    CODES,
     MONOFLOP_BITS,
     MONOFLOP_NS,
-    PARITIES,
     SPI_MODE,
     START_BITS,
     SsiWordLayout,
 )
-from drivers.base import Driver, DriverError
+from drivers.base import Driver, DriverError, DriverParams, Sample
 from hal.errors import CrcError
 
 
@@ -91,8 +91,10 @@ def parity_bit(bits: int, even: bool = True) -> int:
 
 
 @dataclass(frozen=True, slots=True)
-class SsiEncoderSample:
-    t_ns: int  # poll time: the position is latched by the transfer's first clock edge
+class SsiEncoderSample(Sample):
+    """``t_ns`` is the poll time: the position is latched by the transfer's first clock
+    edge."""
+
     angle_rad: float  # single-turn angle, 0 .. 2 pi
     total_counts: int  # unwrapped multi-turn count since power-up / from the multi-turn bits
     revolutions: int  # floor(total_counts / counts_per_rev)
@@ -106,35 +108,59 @@ class SsiEncoder(Driver):
     #: the monoflop time, so far faster reads are possible if needed
     default_rate_hz: ClassVar[float] = 200.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: the vendor-specific word layout and polarities (UNVERIFIED,
+        see the module docstring)."""
+
+        #: single-turn bits (position within a revolution)
+        st_bits: int = Field(13, ge=1)
+        #: multi-turn bits (revolution counter; 0 = single-turn encoder)
+        mt_bits: int = Field(0, ge=0)
+        #: the word ends with an error bit (after the position, before parity)
+        error_bit: bool = False
+        #: a parity bit ends the word (none: no parity bit)
+        parity: Literal["none", "even", "odd"] = "none"
+        #: counts per revolution when not a power of two (default ``1 << st_bits``)
+        counts_per_rev: int | None = None
+        #: the position field's code
+        code: Literal["gray", "binary"] = "gray"
+        #: the error bit reads 1 on an error (else 0)
+        error_active_high: bool = True
+        #: the encoder sends the word twice; the driver compares the copies
+        double_transmission: bool = False
+        #: check the line is low after the word (monoflop still running)
+        check_monoflop_bit: bool = True
+        #: the SPI mode the SSI word is clocked in (default 2: CPOL 1, CPHA 0)
+        spi_mode: int = Field(SPI_MODE, ge=0, le=3)
+        #: the encoder's monoflop time: the gap needed between two reads (ns)
+        monoflop_ns: int = Field(MONOFLOP_NS, ge=0)
+
+        @model_validator(mode="after")
+        def _counts_fit(self) -> SsiEncoder.Params:
+            cpr = self.counts_per_rev
+            if cpr is not None and not 2 <= cpr <= 1 << self.st_bits:
+                raise ValueError(f"counts_per_rev must fit in {self.st_bits} bits")
+            return self
+
+    def __init__(self, name: str, handle: Any,
+                 params: SsiEncoder.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.layout = SsiWordLayout(st_bits=int(p.get("st_bits", 13)),
-                                    mt_bits=int(p.get("mt_bits", 0)),
-                                    error_bit=bool(p.get("error_bit", False)),
-                                    parity=str(p.get("parity", "none")))
-        if self.layout.parity not in PARITIES:
-            raise DriverError(f"{name}: parity must be none, even or odd")
-        if self.layout.st_bits < 1 or self.layout.mt_bits < 0:
-            raise DriverError(f"{name}: st_bits >= 1 and mt_bits >= 0 required")
-        self.counts_per_rev = int(p.get("counts_per_rev", 1 << self.layout.st_bits))
-        if not 2 <= self.counts_per_rev <= 1 << self.layout.st_bits:
-            raise DriverError(f"{name}: counts_per_rev must fit in {self.layout.st_bits} bits")
-        self.code = str(p.get("code", "gray"))
-        if self.code not in CODES:
-            raise DriverError(f"{name}: code must be gray or binary")
-        self.error_active_high = bool(p.get("error_active_high", True))
-        self.double_transmission = bool(p.get("double_transmission", False))
-        self.check_monoflop_bit = bool(p.get("check_monoflop_bit", True))
-        self.spi_mode = int(p.get("spi_mode", SPI_MODE))
-        self.monoflop_ns = int(p.get("monoflop_ns", MONOFLOP_NS))
+        p: SsiEncoder.Params = self.p
+        self.layout = SsiWordLayout(st_bits=p.st_bits, mt_bits=p.mt_bits,
+                                    error_bit=p.error_bit, parity=p.parity)
+        self.counts_per_rev = (1 << p.st_bits) if p.counts_per_rev is None else p.counts_per_rev
+        self.code = p.code
+        self.error_active_high = p.error_active_high
+        self.double_transmission = p.double_transmission
+        self.check_monoflop_bit = p.check_monoflop_bit
+        self.spi_mode = p.spi_mode
+        self.monoflop_ns = p.monoflop_ns
         n = self.layout.n_bits
         self.frame_bits = START_BITS + n * (2 if self.double_transmission else 1) + (
             MONOFLOP_BITS if self.check_monoflop_bit else 0)
         self.frame_bytes = (self.frame_bits + 7) // 8
         self.modulus = self.counts_per_rev << self.layout.mt_bits
         self.frames = 0
-        self._last_read_ns: int | None = None
         self._total: int | None = None
         self._total_t_ns: int | None = None
         self._counts_per_ns = 0.0
@@ -196,7 +222,8 @@ class SsiEncoder(Driver):
         self._accept(count, None)
 
     def _configure(self) -> None:
-        self._last_read_ns = None  # the probe read's monoflop time must pass first
+        """Nothing to configure. The cycle starts over, so the first poll waits out the
+        probe read's monoflop time."""
 
     def _accept(self, count: int, t_ns: int | None) -> int:
         if self._total is None or t_ns is None or self._total_t_ns is None:
@@ -214,13 +241,18 @@ class SsiEncoder(Driver):
         m = self.modulus
         return count + m * round((predicted - count) / m)
 
-    def _step(self, t_ns: int) -> SsiEncoderSample | None:
-        if self._last_read_ns is None:
-            self._last_read_ns = t_ns
-            return None
-        if t_ns - self._last_read_ns < self.monoflop_ns:
-            return None
-        self._last_read_ns = t_ns
+    # measure / collect: the transfer latches and reads in one go; each transfer, good or
+    # bad, starts the encoder's monoflop time, which must pass before the next one
+    def _measure(self, t_ns: int) -> int:
+        return t_ns + self.monoflop_ns  # the last transfer (the probe's) may be this recent
+
+    def _next_ready(self, t_ns: int) -> int:
+        return t_ns + self.monoflop_ns
+
+    def _on_error(self, t_ns: int) -> None:
+        self._collect_at(t_ns + self.monoflop_ns)  # the failed transfer clocked it too
+
+    def _collect(self, t_ns: int) -> SsiEncoderSample:
         count = self.read_frame()
         total = self._accept(count, t_ns)
         st = count % self.counts_per_rev

@@ -48,16 +48,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
-from drivers.base import Driver, DriverError
+from pydantic import Field
+
+from drivers.base import Driver, DriverError, DriverParams, Sample
 
 SENSOR_NAMES = ("A", "B")
 
 
 @dataclass(frozen=True, slots=True)
-class StripEvent:
-    t_ns: int  # when the first sensor reached the strip (response time removed)
+class StripEvent(Sample):
+    """One strip; ``t_ns`` is when the first sensor reached it (response time removed)."""
+
     count: int  # strip_count after this event
     sensors: int  # bit 0: sensor A saw it, bit 1: sensor B saw it
     speed_mps: float  # from the two sensors' time difference; NaN for a one-sensor event
@@ -73,20 +76,39 @@ class StripSensorPair(Driver):
     #: (<= 10 ms + min_pulse); strips come every 0.2 s at the fastest
     default_rate_hz: ClassVar[float] = 100.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: the output polarity and the timing of the two sensors."""
+
+        #: ``light_on``: the output is active while the sensor sees the strip's reflection
+        polarity: Literal["light_on", "dark_on"] = "light_on"
+        #: shorter pulses are glitches (ns)
+        min_pulse_ns: int = Field(200_000, ge=0)
+        #: the two sensors' hits of one strip lie within this (ns)
+        coincidence_window_ns: int = Field(100_000_000, gt=0)
+        #: distance between sensor A and sensor B along the track (m)
+        sensor_spacing_m: float = Field(0.05, gt=0)
+        #: the sensor's response time, taken off the edge stamps (ns)
+        response_time_ns: int = Field(500_000, ge=0)
+        #: strips one sensor misses in a row before it is reported dead
+        dead_after: int = Field(2, ge=1)
+        #: resolution of the kernel's edge timestamps (ns)
+        timestamp_resolution_ns: float = Field(1000.0, gt=0)
+        #: a speed above this from the two stamps is implausible (m/s)
+        max_speed_mps: float = Field(100.0, gt=0)
+
+    def __init__(self, name: str, handle: Any,
+                 params: StripSensorPair.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.polarity = str(p.get("polarity", "light_on"))
-        if self.polarity not in ("light_on", "dark_on"):
-            raise DriverError(f"{name}: polarity must be light_on or dark_on")
+        p: StripSensorPair.Params = self.p
+        self.polarity = p.polarity
         self.dark_on = self.polarity == "dark_on"
-        self.min_pulse_ns = int(p.get("min_pulse_ns", 200_000))
-        self.window_ns = int(p.get("coincidence_window_ns", 100_000_000))
-        self.spacing_m = float(p.get("sensor_spacing_m", 0.05))
-        self.response_time_ns = int(p.get("response_time_ns", 500_000))
-        self.dead_after = int(p.get("dead_after", 2))
-        self.timestamp_resolution_ns = float(p.get("timestamp_resolution_ns", 1000.0))
-        self.max_speed_mps = float(p.get("max_speed_mps", 100.0))
+        self.min_pulse_ns = p.min_pulse_ns
+        self.window_ns = p.coincidence_window_ns
+        self.spacing_m = p.sensor_spacing_m
+        self.response_time_ns = p.response_time_ns
+        self.dead_after = p.dead_after
+        self.timestamp_resolution_ns = p.timestamp_resolution_ns
+        self.max_speed_mps = p.max_speed_mps
         self.lines: list[Any] = []
         self.strip_count = 0
         self.new_events: tuple[StripEvent, ...] = ()
@@ -125,7 +147,7 @@ class StripSensorPair(Driver):
             # a sensor already on a strip at start-up: its leading edge is unknown, not counted
 
     # polling ----------------------------------------------------------------------------------
-    def _step(self, t_ns: int) -> StripEvent | None:
+    def _collect(self, t_ns: int) -> StripEvent | None:
         events: list[StripEvent] = []
         edges = sorted((ev.t_ns, i, ev.rising)
                        for i, line in enumerate(self.lines) for ev in line.read_edge_events())

@@ -39,18 +39,31 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
-from drivers.base import Driver, DriverError
+from pydantic import Field
+
+from drivers.base import Driver, DriverParams, Sample
 
 
 @dataclass(frozen=True, slots=True)
-class TachSample:
-    t_ns: int  # time of the last pulse used (or the poll time for a bound / standstill sample)
+class TachSample(Sample):
+    """``t_ns`` is the time of the last pulse used (the poll time for a bound or standstill
+    sample).
+
+    ``standstill``: no pulse for ``standstill_timeout_ns``, so the wheel turns slower than
+    one pitch per timeout (0.79 rad/s at 8 PPR and 1 s) and omega is reported as 0 (``bound``
+    stays True: the speed is below that limit). It holds until the next pulse; the driver
+    publishes it once, on entering standstill. The first pulse after a standstill only
+    starts a period and publishes nothing: a consumer holding a standstill sample learns of
+    it from the next sample (two pulses later) or from ``pulses`` growing on the driver.
+    """
+
     omega_radps: float
     pulses: int  # pulses counted since probe (missed pulses credited)
     window_ns: int  # averaging interval ending at t_ns (0 for bound / standstill samples)
     bound: bool  # True: omega is an upper bound (no pulse since), not a measurement
+    standstill: bool
 
     @property
     def rpm(self) -> float:
@@ -63,22 +76,42 @@ class Tachometer(Driver):
     #: poll rate only sets latency, not accuracy
     default_rate_hz: ClassVar[float] = 100.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: the wheel's pulses and the plausibility limits."""
+
+        #: pulses per revolution
+        ppr: int = Field(8, ge=1)
+        #: which edges count (``both`` doubles the pulses per revolution)
+        edge: Literal["rising", "falling", "both"] = "rising"
+        #: faster than this is implausible (rad/s)
+        max_omega_radps: float = Field(1000.0, gt=0)
+        #: shorter pulse periods are glitches (ns; default: one step at ``max_omega_radps``)
+        min_period_ns: int | None = Field(None, ge=0)
+        #: a larger change of speed between pulses is implausible (rad/s^2)
+        max_alpha_radps2: float = Field(400.0, gt=0)
+        #: no pulse for this long means standstill (ns)
+        standstill_timeout_ns: int = Field(1_000_000_000, gt=0)
+        #: the speed estimate decays once the gap exceeds this many pulse periods
+        decay_factor: float = Field(2.5, gt=0)
+        #: resolution of the kernel's edge timestamps (ns)
+        timestamp_resolution_ns: float = Field(1000.0, gt=0)
+
+    def __init__(self, name: str, handle: Any,
+                 params: Tachometer.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
+        p: Tachometer.Params = self.p
         self.line = handle[0] if isinstance(handle, (list, tuple)) else handle
-        self.ppr = int(p.get("ppr", 8))
-        self.edge = str(p.get("edge", "rising"))
-        if self.ppr < 1 or self.edge not in ("rising", "falling", "both"):
-            raise DriverError(f"{name}: ppr >= 1 and edge in rising/falling/both required")
+        self.ppr = p.ppr
+        self.edge = p.edge
         per_rev = self.ppr * (2 if self.edge == "both" else 1)
         self.step_rad = 2 * math.pi / per_rev
-        self.max_omega = float(p.get("max_omega_radps", 1000.0))
-        self.min_period_ns = int(p.get("min_period_ns", self.step_rad / self.max_omega * 1e9))
-        self.max_alpha = float(p.get("max_alpha_radps2", 400.0))
-        self.standstill_timeout_ns = int(p.get("standstill_timeout_ns", 1_000_000_000))
-        self.decay_factor = float(p.get("decay_factor", 2.5))
-        self.timestamp_resolution_ns = float(p.get("timestamp_resolution_ns", 1000.0))
+        self.max_omega = p.max_omega_radps
+        self.min_period_ns = (int(self.step_rad / self.max_omega * 1e9)
+                              if p.min_period_ns is None else p.min_period_ns)
+        self.max_alpha = p.max_alpha_radps2
+        self.standstill_timeout_ns = p.standstill_timeout_ns
+        self.decay_factor = p.decay_factor
+        self.timestamp_resolution_ns = p.timestamp_resolution_ns
         self.pulses = 0
         self.glitches = 0
         self.missed_pulses = 0
@@ -104,7 +137,7 @@ class Tachometer(Driver):
     def _counts(self, rising: bool) -> bool:
         return self.edge == "both" or (rising == (self.edge == "rising"))
 
-    def _step(self, t_ns: int) -> TachSample | None:
+    def _collect(self, t_ns: int) -> TachSample | None:
         if self._first_poll_ns is None:
             self._first_poll_ns = t_ns
         intervals: list[tuple[int, int, int]] = []  # (start, end, pitches)
@@ -135,7 +168,7 @@ class Tachometer(Driver):
             self._omega = steps * self.step_rad / ((t1 - t0) * 1e-9)
             self._moving, self._zero_reported = True, False
             return TachSample(t_ns=t1, omega_radps=self._omega, pulses=self.pulses,
-                              window_ns=t1 - t0, bound=False)
+                              window_ns=t1 - t0, bound=False, standstill=False)
         return self._no_pulse_sample(t_ns)
 
     def _pitches(self, interval_ns: int) -> int:
@@ -164,7 +197,7 @@ class Tachometer(Driver):
             self._moving, self._zero_reported = False, True
             self._omega = 0.0
             return TachSample(t_ns=t_ns, omega_radps=0.0, pulses=self.pulses, window_ns=0,
-                              bound=True)
+                              bound=True, standstill=True)
         period = self._last_period_ns
         if not self._moving or period is None or since <= self.decay_factor * period:
             return None
@@ -173,7 +206,7 @@ class Tachometer(Driver):
             return None
         self._omega = bound
         return TachSample(t_ns=t_ns, omega_radps=bound, pulses=self.pulses, window_ns=0,
-                          bound=True)
+                          bound=True, standstill=False)
 
     def resolution(self, quantity: str) -> float:
         if quantity == "omega_radps":

@@ -56,6 +56,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from pydantic import Field, field_validator
+
 from chips.tmp007 import (
     CFG_ALRT_F,
     CFG_CR_SHIFT,
@@ -79,7 +81,7 @@ from chips.tmp007 import (
     TEMP_LSB_C,
     TEMP_SHIFT,
 )
-from drivers.base import Driver, DriverError
+from drivers.base import Driver, DriverError, DriverParams, Sample
 from hal.errors import WrongDeviceError
 from hal.regmap import (
     POINTER_STRIDE,
@@ -114,8 +116,7 @@ def decode_temperature(word: int) -> float:
 
 
 @dataclass(frozen=True, slots=True)
-class Tmp007Sample:
-    t_ns: int
+class Tmp007Sample(Sample):
     object_temperature_c: float
     die_temperature_c: float
 
@@ -125,25 +126,44 @@ class Tmp007(Driver):
     #: twice the fastest conversion rate (4/s) [LNX-tmp007]
     default_rate_hz: ClassVar[float] = 8.0
 
-    def __init__(self, name: str, handle: Any, params: dict[str, Any] | None = None) -> None:
+    class Params(DriverParams):
+        """Board-file params: the conversion rate and the chip's modes."""
+
+        #: conversions per second (one of ``RATE_TO_CR``: 4, 2, 1, 0.5, 0.25)
+        conversion_rate_hz: float = 1.0
+        #: the chip's transient correction of the object temperature
+        transient_correction: bool = True
+        #: ALERT in comparator mode (else interrupt mode)
+        comparator_mode: bool = True
+        #: reads closer together than this fraction of a conversion period are skipped
+        min_gap_fraction: float = Field(0.5, ge=0, le=1)
+        #: no conversion ready for this long is an error (s; default 4 periods + 1 s)
+        ready_timeout_s: float | None = Field(None, gt=0)
+        #: identical raw TOBJ words in a row that mark the output stuck (0 = off)
+        stuck_after: int = Field(0, ge=0)
+
+        @field_validator("conversion_rate_hz")
+        @classmethod
+        def _a_chip_rate(cls, v: float) -> float:
+            if v not in RATE_TO_CR:
+                raise ValueError(f"conversion_rate_hz={v} not in {sorted(RATE_TO_CR)}")
+            return v
+
+    def __init__(self, name: str, handle: Any,
+                 params: Tmp007.Params | dict[str, Any] | None = None) -> None:
         super().__init__(name, handle, params)
-        p = self.params
-        self.rate_hz = float(p.get("conversion_rate_hz", 1.0))
-        if self.rate_hz not in RATE_TO_CR:
-            raise DriverError(f"{name}: conversion_rate_hz={self.rate_hz} not in "
-                              f"{sorted(RATE_TO_CR)}")
+        p: Tmp007.Params = self.p
+        self.rate_hz = p.conversion_rate_hz
         self.cr = RATE_TO_CR[self.rate_hz]
-        self.transient_correction = bool(p.get("transient_correction", True))
-        self.comparator_mode = bool(p.get("comparator_mode", True))
+        self.transient_correction = p.transient_correction
+        self.comparator_mode = p.comparator_mode
         self.period_ns = int(1e9 / self.rate_hz)
-        self.min_gap_ns = int(float(p.get("min_gap_fraction", 0.5)) * self.period_ns)
-        self.ready_timeout_ns = int(float(p.get("ready_timeout_s",
-                                                4.0 / self.rate_hz + 1.0)) * 1e9)
-        self.stuck_after = int(p.get("stuck_after", 0))
+        self.min_gap_ns = int(p.min_gap_fraction * self.period_ns)
+        self.ready_timeout_ns = int((4.0 / self.rate_hz + 1.0 if p.ready_timeout_s is None
+                                     else p.ready_timeout_s) * 1e9)
+        self.stuck_after = p.stuck_after
         self.regmap = RegisterMap(PointerTransport(register_transport(handle)), REGS,
                                   byte_order="big", name=name)
-        self._next_check_ns: int | None = None
-        self._waiting_since_ns: int | None = None
         self._last_raw: int | None = None
         self._same_raw = 0
         #: polls that found CRT clear or the data invalid (not errors)
@@ -176,8 +196,6 @@ class Tmp007(Driver):
     def _configure(self) -> None:
         self.regmap.write("config", self.config_word())
         self.regmap.write("status_mask", self.mask_word())
-        self._next_check_ns = None
-        self._waiting_since_ns = None
 
     def _config_ok(self) -> bool:
         cfg = self.regmap.read("config") & ~(CFG_ALRT_F | CFG_RST)
@@ -188,35 +206,31 @@ class Tmp007(Driver):
         """Set RST (config bit 15): the chip returns to its reset values [MBED-TMP007]."""
         self.regmap.write("config", CFG_RST)
         self.regmap.invalidate()
-        self._next_check_ns = None
-        self._waiting_since_ns = None
+        self._restart_cycle(new_wait=True)
 
     # measure / collect ----------------------------------------------------------------------
-    def _on_error(self) -> None:
-        self._next_check_ns = None
-
-    def _step(self, t_ns: int) -> Tmp007Sample | None:
-        if self._waiting_since_ns is None:
-            self._waiting_since_ns = t_ns
-        if self._next_check_ns is not None and t_ns < self._next_check_ns:
-            return None
+    # The chip converts continuously (MOD set): nothing to trigger, so there is no
+    # ``_measure``; each poll reads the status until CRT says a conversion is ready. A failed
+    # step checks the status again at the next poll (the base's restart).
+    def _collect(self, t_ns: int) -> Tmp007Sample | None:
         status = self.regmap.read("status")
         if status & ST_CRT and not status & ST_NVF:
             tobj = self.regmap.read("tobj")
             tdie = self.regmap.read("tdie")
             self._track_stuck(tobj)
-            self._next_check_ns = t_ns + self.min_gap_ns
-            self._waiting_since_ns = t_ns
             return Tmp007Sample(t_ns=t_ns, object_temperature_c=decode_temperature(tobj),
                                 die_temperature_c=decode_temperature(tdie))
         if status & ST_CRT:
             self.invalid_conversions += 1  # conversion done but flagged invalid
         self.not_ready_polls += 1
-        if t_ns - self._waiting_since_ns > self.ready_timeout_ns:
-            self._waiting_since_ns = t_ns
+        if self._ready_timed_out(t_ns, self.ready_timeout_ns):
             raise DriverError(f"{self.name}: no valid conversion for "
                               f"{self.ready_timeout_ns / 1e9:.1f} s (status 0x{status:04X})")
         return None
+
+    def _next_ready(self, t_ns: int) -> int:
+        # a chip whose CRT stays set must not yield the same conversion twice
+        return t_ns + self.min_gap_ns
 
     def _track_stuck(self, raw: int) -> None:
         if self.stuck_after <= 0:

@@ -40,11 +40,14 @@ Outputs (from ``world.pod`` at read time)
     with the Euler angles; gravity in the sensor frame g * (-sin p, sin r cos p, cos r cos p)
     (a level chip reads +9.81 on z); linear acceleration = (pod accel, 0, 0) + seeded bias
     (``bias_lia_mps2`` 0.03) + noise (``noise_lia_mps2`` 0.05); accel = linear + gravity;
-    gyro ~ 0 + noise; magnetometer a fixed Earth field rotated into the sensor frame;
-    temperature from ``world.env.<temperature_source>``. All quantised per UNIT_SEL
-    (1 m/s^2 = 100 LSB, 16 LSB/deg ...). Android orientation flips the pitch sign
-    (UNVERIFIED, see the driver). ``set_physical`` quantities: ``linear_accel_x_mps2``,
-    ``heading_deg``, ``roll_deg``, ``pitch_deg``, ``temperature_c``.
+    gyro ~ 0 + noise (z: the ``yaw_rate_radps`` a test sets); magnetometer a fixed Earth
+    field rotated into the sensor frame; temperature from ``world.env.<temperature_source>``.
+    All quantised per UNIT_SEL (1 m/s^2 = 100 LSB, 16 LSB/deg ...). Android orientation
+    flips the pitch sign (UNVERIFIED, see the driver). ``set_physical`` quantities:
+    ``linear_accel_x_mps2``, ``heading_deg``, ``roll_deg``, ``pitch_deg``,
+    ``yaw_rate_radps``, ``temperature_c``.
+    The scales are this model's own transcription of [BNO-DS p33] (``output_lsb_per_si``);
+    only the register facts come from ``chips/bno055.py``, never the driver's decoding.
     CALIB_STAT ramps to 3 after entering a fusion mode: gyr over ``calib_gyr_s`` (1 s),
     acc over 2 s, mag over 3 s, sys over 4 s (scaled by ``calib_ramp_scale``, 0 = at once).
     SYS_STATUS: 0 idle in CONFIG, 5 fusion running, 6 running without fusion; fault kind
@@ -69,8 +72,80 @@ from operator import itemgetter
 
 import numpy as np
 
+from chips.bno055 import (
+    ACC_ID,
+    ACC_MODES,
+    AXIS_MAP_CONFIG_RESET,
+    AXIS_MAP_SIGN_RESET,
+    BL_REV_ID,
+    CHIP_ID,
+    FUSION_MODES,
+    GYR_ID,
+    GYR_MODES,
+    I2C_ADDRESS,
+    MAG_ID,
+    MAG_MODES,
+    OPR_CONFIG,
+    OPR_MODE_MASK,
+    REG_ACC_CONFIG,
+    REG_ACC_DATA,
+    REG_ACC_ID,
+    REG_ACC_OFFSET,
+    REG_BL_REV_ID,
+    REG_CALIB_STAT,
+    REG_CHIP_ID,
+    REG_GYR_CONFIG_0,
+    REG_GYR_CONFIG_1,
+    REG_GYR_ID,
+    REG_INT_STA,
+    REG_MAG_CONFIG,
+    REG_MAG_ID,
+    REG_PWR_MODE,
+    REG_SIC_MATRIX,
+    REG_ST_RESULT,
+    REG_SW_REV_ID,
+    REG_SYS_CLK_STATUS,
+    REG_SYS_ERR,
+    REG_SYS_STATUS,
+    REG_TEMP,
+    REG_TEMP_SOURCE,
+    REG_UNIQUE_ID,
+    ST_ALL_PASS,
+    SW_REV_ID,
+    SYS_STATUS_ERROR,
+    SYS_STATUS_FUSION,
+    SYS_STATUS_IDLE,
+    SYS_STATUS_NO_FUSION,
+    SYS_TRIGGER_CLK_SEL,
+    SYS_TRIGGER_RST_SYS,
+    UART_BUS_OVER_RUN,
+    UART_CMD_READ,
+    UART_CMD_WRITE,
+    UART_INVALID_ADDRESS,
+    UART_MAX_LEN,
+    UART_MAX_LENGTH,
+    UART_MIN_LENGTH,
+    UART_RECEIVE_CHAR_TIMEOUT,
+    UART_REPLY_READ,
+    UART_REPLY_STATUS,
+    UART_START,
+    UART_WRITE_DISABLED,
+    UART_WRITE_SUCCESS,
+    UART_WRONG_START_BYTE,
+    UNIT_ACC_MG,
+    UNIT_EUL_RAD,
+    UNIT_GYR_RPS,
+    UNIT_ORI_ANDROID,
+    UNIT_TEMP_F,
+)
+from chips.bno055 import REG_AXIS_MAP_CONFIG as AXIS_MAP_CONFIG
+from chips.bno055 import REG_AXIS_MAP_SIGN as AXIS_MAP_SIGN
+from chips.bno055 import REG_OPR_MODE as OPR_MODE
+from chips.bno055 import REG_PAGE_ID as PAGE_ID
+from chips.bno055 import REG_SYS_TRIGGER as SYS_TRIGGER
+from chips.bno055 import REG_UNIT_SEL as UNIT_SEL
 from hal.errors import NackError
-from sim_backend.device_model import RegDef, RegisterFileModel, UnexpectedAccess
+from sim_backend.device_model import ContractSpec, RegDef, RegisterFileModel, UnexpectedAccess
 from sim_backend.world import World
 
 BOOT_NS = 650_000_000  # typical [ADA-BNO-py], [LNX-bno055.c]
@@ -82,68 +157,94 @@ G = 9.80665
 _UNCHECKED = object()
 _ZEROS15 = [0.0] * 15
 _WORDS22 = struct.Struct("<22h")
-_OUTPUT_WORD_ADDRS = range(0x08, 0x08 + 44)
+_OUTPUT_WORD_ADDRS = range(REG_ACC_DATA, REG_ACC_DATA + 44)
+_REPLY_STARTS = (bytes([UART_REPLY_READ]), bytes([UART_REPLY_STATUS]))
+
+# the model's own transcription of the output scales, LSB per unit [BNO-DS p33]
+# (Tables 3-17, 3-19, 3-22, 3-28, 3-31); the driver decodes with its own
+ACC_LSB_PER_MPS2 = 100.0
+ACC_LSB_PER_MG = 1.0  # UNVERIFIED, as in the driver
+MAG_LSB_PER_UT = 16.0
+GYR_LSB_PER_DPS = 16.0
+GYR_LSB_PER_RPS = 900.0
+EUL_LSB_PER_DEG = 16.0
+EUL_LSB_PER_RAD = 900.0  # UNVERIFIED, as in the driver
 _QUA_LSB = float(1 << 14)
+TEMP_DEGF_PER_LSB = 2.0  # UNVERIFIED: F = 2 * reading, as in the driver
 
-OPR_CONFIG = 0x00
-FUSION_MODES = frozenset(range(0x08, 0x0D))
-# which sensors each operating mode powers [BNO-DS p20 Table 3-3]
-ACC_MODES = frozenset({0x01, 0x04, 0x05, 0x07, 0x08, 0x09, 0x0A, 0x0B, 0x0C})
-MAG_MODES = frozenset({0x02, 0x04, 0x06, 0x07, 0x09, 0x0A, 0x0B, 0x0C})
-GYR_MODES = frozenset({0x03, 0x05, 0x06, 0x07, 0x08, 0x0B, 0x0C})
-
-PAGE_ID = 0x07
-OPR_MODE = 0x3D
-SYS_TRIGGER = 0x3F
-AXIS_MAP_CONFIG = 0x41
-UNIT_SEL = 0x3B
 ANY_MODE_WRITABLE = frozenset({PAGE_ID, OPR_MODE, SYS_TRIGGER})
-OUTPUT_FIRST, OUTPUT_LAST = 0x08, 0x34  # data registers zeroed in CONFIG (incl. TEMP)
+OUTPUT_FIRST, OUTPUT_LAST = REG_ACC_DATA, REG_TEMP  # zeroed in CONFIG (incl. TEMP)
+
+
+def output_lsb_per_si(unit_sel: int) -> dict[str, float]:
+    """LSB per SI unit of each output (accel/lia/gravity in m/s^2, gyro in rad/s, Euler in
+    degrees, quaternion in units, mag in uT, temperature in degC) for a UNIT_SEL word: the
+    encoding this model uses, from which its contract tolerances (half an LSB) derive."""
+    return {
+        "accel": (ACC_LSB_PER_MG / (G * 1e-3) if unit_sel & UNIT_ACC_MG
+                  else ACC_LSB_PER_MPS2),
+        "gyro": (GYR_LSB_PER_RPS if unit_sel & UNIT_GYR_RPS
+                 else GYR_LSB_PER_DPS * 180.0 / math.pi),
+        "euler": (EUL_LSB_PER_RAD * math.pi / 180.0 if unit_sel & UNIT_EUL_RAD
+                  else EUL_LSB_PER_DEG),
+        "quaternion": _QUA_LSB,
+        "mag": MAG_LSB_PER_UT,
+        "temperature": 9.0 / 5.0 / TEMP_DEGF_PER_LSB if unit_sel & UNIT_TEMP_F else 1.0,
+    }
+
+
+def half_lsb(lsb_per_unit: float) -> float:
+    """Largest |decoded - true| of an exact decode of ``round(value * lsb_per_unit)``
+    (with a hair of slack for the float division)."""
+    return 0.5 / lsb_per_unit * (1.0 + 1e-9)
+
+
+_LSB0 = output_lsb_per_si(0x00)
 
 
 def _page0(p: dict) -> tuple[RegDef, ...]:
-    sw_rev = int(p.get("sw_rev", 0x0311))
+    sw_rev = int(p.get("sw_rev", SW_REV_ID))
     sic = [0] * 18
     for i in (0, 4, 8):  # identity matrix, 0x4000 per diagonal word (UNVERIFIED)
         sic[2 * i + 1] = 0x40
     return (
-        RegDef(0x00, reset=int(p.get("chip_id", 0xA0))),
-        RegDef(0x01, reset=int(p.get("acc_id", 0xFB))),
-        RegDef(0x02, reset=int(p.get("mag_id", 0x32))),
-        RegDef(0x03, reset=int(p.get("gyr_id", 0x0F))),
-        RegDef(0x04, reset=sw_rev & 0xFF),
-        RegDef(0x05, reset=sw_rev >> 8),
-        RegDef(0x06, reset=int(p.get("bl_rev", 0x15))),
+        RegDef(REG_CHIP_ID, reset=int(p.get("chip_id", CHIP_ID))),
+        RegDef(REG_ACC_ID, reset=int(p.get("acc_id", ACC_ID))),
+        RegDef(REG_MAG_ID, reset=int(p.get("mag_id", MAG_ID))),
+        RegDef(REG_GYR_ID, reset=int(p.get("gyr_id", GYR_ID))),
+        RegDef(REG_SW_REV_ID, reset=sw_rev & 0xFF),
+        RegDef(REG_SW_REV_ID + 1, reset=sw_rev >> 8),
+        RegDef(REG_BL_REV_ID, reset=int(p.get("bl_rev", BL_REV_ID))),
         RegDef(PAGE_ID, reset=0x00, writable=True, write_mask=0x01),
-        *(RegDef(a) for a in range(0x08, 0x34)),  # data, read-only
-        RegDef(0x34),  # TEMP
-        RegDef(0x35),  # CALIB_STAT
-        RegDef(0x36, reset=int(p.get("self_test_result", 0x0F))),  # ST_RESULT
-        RegDef(0x37),  # INT_STA
-        RegDef(0x38),  # SYS_CLK_STATUS
-        RegDef(0x39),  # SYS_STATUS
-        RegDef(0x3A),  # SYS_ERR
+        *(RegDef(a) for a in range(REG_ACC_DATA, REG_TEMP)),  # data, read-only
+        RegDef(REG_TEMP),
+        RegDef(REG_CALIB_STAT),
+        RegDef(REG_ST_RESULT, reset=int(p.get("self_test_result", ST_ALL_PASS))),
+        RegDef(REG_INT_STA),
+        RegDef(REG_SYS_CLK_STATUS),
+        RegDef(REG_SYS_STATUS),
+        RegDef(REG_SYS_ERR),
         RegDef(UNIT_SEL, reset=int(p.get("unit_sel_reset", 0x80)), writable=True,
                write_mask=0x97),
-        RegDef(OPR_MODE, reset=0x00, writable=True, write_mask=0x0F),
-        RegDef(0x3E, reset=0x00, writable=True, write_mask=0x03),  # PWR_MODE
+        RegDef(OPR_MODE, reset=OPR_CONFIG, writable=True, write_mask=OPR_MODE_MASK),
+        RegDef(REG_PWR_MODE, reset=0x00, writable=True, write_mask=0x03),
         RegDef(SYS_TRIGGER, reset=0x00, writable=True, write_mask=0xE1),
-        RegDef(0x40, reset=0x00, writable=True, write_mask=0x03),  # TEMP_SOURCE
-        RegDef(AXIS_MAP_CONFIG, reset=0x24, writable=True, write_mask=0x3F),
-        RegDef(0x42, reset=0x00, writable=True, write_mask=0x07),  # AXIS_MAP_SIGN
-        *(RegDef(0x43 + i, reset=sic[i], writable=True) for i in range(18)),  # SIC matrix
-        *(RegDef(a, writable=True) for a in range(0x55, 0x6B)),  # offsets, radii
+        RegDef(REG_TEMP_SOURCE, reset=0x00, writable=True, write_mask=0x03),
+        RegDef(AXIS_MAP_CONFIG, reset=AXIS_MAP_CONFIG_RESET, writable=True, write_mask=0x3F),
+        RegDef(AXIS_MAP_SIGN, reset=AXIS_MAP_SIGN_RESET, writable=True, write_mask=0x07),
+        *(RegDef(REG_SIC_MATRIX + i, reset=sic[i], writable=True) for i in range(18)),
+        *(RegDef(a, writable=True) for a in range(REG_ACC_OFFSET, REG_ACC_OFFSET + 22)),
     )
 
 
 def _page1(p: dict, uid: bytes) -> tuple[RegDef, ...]:
     return (
         RegDef(PAGE_ID, reset=0x00, writable=True, write_mask=0x01),
-        RegDef(0x08, reset=int(p.get("acc_config_reset", 0x0D)), writable=True),
-        RegDef(0x09, reset=int(p.get("mag_config_reset", 0x0B)), writable=True),
-        RegDef(0x0A, reset=int(p.get("gyr_config0_reset", 0x38)), writable=True),
-        RegDef(0x0B, reset=int(p.get("gyr_config1_reset", 0x00)), writable=True),
-        *(RegDef(0x50 + i, reset=uid[i]) for i in range(16)),
+        RegDef(REG_ACC_CONFIG, reset=int(p.get("acc_config_reset", 0x0D)), writable=True),
+        RegDef(REG_MAG_CONFIG, reset=int(p.get("mag_config_reset", 0x0B)), writable=True),
+        RegDef(REG_GYR_CONFIG_0, reset=int(p.get("gyr_config0_reset", 0x38)), writable=True),
+        RegDef(REG_GYR_CONFIG_1, reset=int(p.get("gyr_config1_reset", 0x00)), writable=True),
+        *(RegDef(REG_UNIQUE_ID + i, reset=uid[i]) for i in range(16)),
     )
 
 
@@ -176,16 +277,27 @@ def _s16(value: float, lsb: float) -> int:
 
 class Bno055Model(RegisterFileModel):
     compatible = "bosch,bno055"
-    CONTRACT = {
-        "interface": "i2c",
-        "address": 0x28,  # COM3 low; 0x29 with COM3 high [BNO-DS p91]
+    CONTRACT = ContractSpec(
+        interface="i2c",
+        address=I2C_ADDRESS,  # COM3 low; 0x29 with COM3 high [BNO-DS p91]
         # noise is off in the contract test, so identical bursts are expected there
-        "driver_params": {"stuck_after": 0},
-        "model_params": {},
-        "quantities": {"linear_accel_x_mps2": (-20.0, 20.0), "heading_deg": (0.0, 359.0)},
-        "poll_period_ns": 10_000_000,
-        "settle_ns": 700_000_000,  # boot: 650 ms typical [ADA-BNO-py], [LNX-bno055.c]
-    }
+        driver_params={"stuck_after": 0},
+        model_params={},
+        # ranges inside the s16 outputs at the default units (100 LSB per m/s^2 saturates
+        # at 327 m/s^2, 16 LSB per dps at 2048 dps = 35.7 rad/s) and the s8 TEMP
+        quantities={"linear_accel_x_mps2": (-100.0, 100.0), "heading_deg": (0.0, 359.0),
+                    "roll_deg": (-90.0, 90.0), "pitch_deg": (-180.0, 180.0),
+                    "yaw_rate_radps": (-30.0, 30.0), "temperature_c": (-40.0, 85.0)},
+        # an exact decode of the model's rounding is within half an LSB [BNO-DS p33]
+        tolerances={"linear_accel_x_mps2": half_lsb(_LSB0["accel"]),
+                    "heading_deg": half_lsb(_LSB0["euler"]),
+                    "roll_deg": half_lsb(_LSB0["euler"]),
+                    "pitch_deg": half_lsb(_LSB0["euler"]),
+                    "yaw_rate_radps": half_lsb(_LSB0["gyro"]),
+                    "temperature_c": half_lsb(_LSB0["temperature"])},
+        poll_period_ns=10_000_000,
+        settle_ns=700_000_000,  # boot: 650 ms typical [ADA-BNO-py], [LNX-bno055.c]
+    )
 
     def __init__(self, world: World, name: str, params: dict | None = None) -> None:
         p = dict(params or {})
@@ -294,7 +406,7 @@ class Bno055Model(RegisterFileModel):
 
     def _on_write0(self, addr: int, new: int, value: int) -> None:
         if addr == OPR_MODE:
-            mode = new & 0x0F
+            mode = new & OPR_MODE_MASK
             self.mode_log.append((self.t_ns, mode))
             if mode != self._mode:
                 dt = CONFIG_TO_OP_NS if self._mode == OPR_CONFIG else TO_CONFIG_NS
@@ -308,11 +420,11 @@ class Bno055Model(RegisterFileModel):
                 else:
                     self._fusion_since_ns = None
         elif addr == SYS_TRIGGER:
-            if value & 0x20:  # RST_SYS [LNX-bno055.c]
+            if value & SYS_TRIGGER_RST_SYS:
                 self.commanded_resets += 1
                 self._reboot()
                 return
-            self.page_regs[0][SYS_TRIGGER] = new & 0x80  # CLK_SEL stays, triggers clear
+            self.page_regs[0][SYS_TRIGGER] = new & SYS_TRIGGER_CLK_SEL  # triggers clear
 
     def in_config(self) -> bool:
         return self._mode == OPR_CONFIG and self.t_ns >= self._switch_end_ns
@@ -357,7 +469,7 @@ class Bno055Model(RegisterFileModel):
             on = bool(params.get("on", True))
             self._sys_error = int(params.get("code", 9)) if on else None  # type: ignore
         elif kind == "uart_error":
-            self._uart_fault = (int(params.get("status", 0x07)),  # type: ignore[arg-type]
+            self._uart_fault = (int(params.get("status", UART_BUS_OVER_RUN)),  # type: ignore[arg-type]
                                 int(params.get("count", 1)))  # type: ignore[arg-type]
         else:
             super().inject(kind, **params)
@@ -384,13 +496,14 @@ class Bno055Model(RegisterFileModel):
 
     def _update_status(self, r: dict[int, int]) -> None:
         if self._sys_error is not None:
-            r[0x39], r[0x3A] = 1, self._sys_error
+            r[REG_SYS_STATUS], r[REG_SYS_ERR] = SYS_STATUS_ERROR, self._sys_error
         elif self._mode == OPR_CONFIG or self.switching():
-            r[0x39], r[0x3A] = 0, 0
+            r[REG_SYS_STATUS], r[REG_SYS_ERR] = SYS_STATUS_IDLE, 0
         else:
-            r[0x39] = 5 if self._mode in FUSION_MODES else 6
-            r[0x3A] = 0
-        r[0x35] = self._calib_stat()
+            r[REG_SYS_STATUS] = (SYS_STATUS_FUSION if self._mode in FUSION_MODES
+                                 else SYS_STATUS_NO_FUSION)
+            r[REG_SYS_ERR] = 0
+        r[REG_CALIB_STAT] = self._calib_stat()
 
     def _calib_stat(self) -> int:
         if self._calib_start_ns is None or self.t_ns < self._calib_start_ns:
@@ -431,9 +544,11 @@ class Bno055Model(RegisterFileModel):
 
     def _generate(self, r: dict[int, int]) -> None:
         unit = self.page_regs[0][UNIT_SEL]
-        acc_lsb = 1.0 / (G * 1e-3) if unit & 0x01 else 100.0
-        gyr_lsb = 900.0 if unit & 0x02 else 16.0 * 180.0 / math.pi  # per rad/s
-        eul_lsb = 900.0 * math.pi / 180.0 if unit & 0x04 else 16.0  # per degree
+        acc_lsb = ACC_LSB_PER_MG / (G * 1e-3) if unit & UNIT_ACC_MG else ACC_LSB_PER_MPS2
+        gyr_lsb = (GYR_LSB_PER_RPS if unit & UNIT_GYR_RPS
+                   else GYR_LSB_PER_DPS * 180.0 / math.pi)  # per rad/s
+        eul_lsb = (EUL_LSB_PER_RAD * math.pi / 180.0 if unit & UNIT_EUL_RAD
+                   else EUL_LSB_PER_DEG)  # per degree
         mode = self._mode
         fusion = mode in FUSION_MODES
 
@@ -460,13 +575,17 @@ class Bno055Model(RegisterFileModel):
                (ch * sp * cr + sh * sr) * v0 + (sh * sp * cr - ch * sr) * v1 + (cp * cr) * v2
                + z[14])
         quat = euler_to_quaternion(h, rr, pp)
-        eul_pitch = -pitch_n if unit & 0x80 else pitch_n  # Android flips pitch (UNVERIFIED)
+        eul_pitch = -pitch_n if unit & UNIT_ORI_ANDROID else pitch_n  # (UNVERIFIED)
+        # gyro: the chip at rest, but for a yaw rate the contract sets on z
+        yaw = self.overrides.get("yaw_rate_radps")
+        gyr_z = z[11] if yaw is None else yaw + z[11]
         # the 22 little-endian words 0x08..0x33: ACC, MAG, GYR, EUL, QUA, LIA, GRV; a sensor
         # the mode leaves off reads 0, the others round(value * lsb) saturated to s16
         words = []
         put = words.extend
-        for values, lsb, on in ((acc, acc_lsb, mode in ACC_MODES), (mag, 16.0, mode in MAG_MODES),
-                                ((z[9], z[10], z[11]), gyr_lsb, mode in GYR_MODES),
+        for values, lsb, on in ((acc, acc_lsb, mode in ACC_MODES),
+                                (mag, MAG_LSB_PER_UT, mode in MAG_MODES),
+                                ((z[9], z[10], gyr_z), gyr_lsb, mode in GYR_MODES),
                                 ((heading_n, roll_n, eul_pitch), eul_lsb, fusion),
                                 (quat, _QUA_LSB, fusion), (lia, acc_lsb, fusion),
                                 (grav, acc_lsb, fusion)):
@@ -478,8 +597,9 @@ class Bno055Model(RegisterFileModel):
         r.update(zip(_OUTPUT_WORD_ADDRS, _WORDS22.pack(*words), strict=True))
         temp_c = self.truth("temperature_c", float(getattr(self.world.env, self.temp_source)))
         # degF: 1 LSB = 2 degF (UNVERIFIED, see the driver)
-        temp_raw = round((temp_c * 9 / 5 + 32) / 2) if unit & 0x10 else round(temp_c)
-        r[0x34] = max(-128, min(127, temp_raw)) & 0xFF
+        temp_raw = (round((temp_c * 9 / 5 + 32) / TEMP_DEGF_PER_LSB) if unit & UNIT_TEMP_F
+                    else round(temp_c))
+        r[REG_TEMP] = max(-128, min(127, temp_raw)) & 0xFF
 
     # UART face ----------------------------------------------------------------------------
     def connect_serial(self, port: object) -> None:
@@ -489,17 +609,17 @@ class Bno055Model(RegisterFileModel):
         port.pump = self._uart_pump  # type: ignore[attr-defined]
 
     def _emit(self, data: bytes) -> None:
-        if self._uart_fault is not None and data[:1] in (b"\xbb", b"\xee"):
+        if self._uart_fault is not None and data[:1] in _REPLY_STARTS:
             status, left = self._uart_fault
             self._uart_fault = (status, left - 1) if left > 1 else None
-            data = bytes([0xEE, status])
+            data = bytes([UART_REPLY_STATUS, status])
         self._port.emit(data)  # type: ignore[union-attr]
 
     def _uart_pump(self) -> None:
         if self._uart_buf and self.t_ns - self._uart_last_ns > UART_GAP_NS:
             self._uart_buf.clear()
             if not self._uart_silent():
-                self._emit(bytes([0xEE, 0x0A]))  # RECEIVE_CHARACTER_TIMEOUT
+                self._emit(bytes([UART_REPLY_STATUS, UART_RECEIVE_CHAR_TIMEOUT]))
 
     def _uart_silent(self) -> bool:
         return self.faults.nack or self.faults.dead or self.booting()
@@ -513,22 +633,23 @@ class Bno055Model(RegisterFileModel):
         self._uart_buf += data
         buf = self._uart_buf
         while buf:
-            if buf[0] != 0xAA or (len(buf) > 1 and buf[1] not in (0x00, 0x01)):
+            if buf[0] != UART_START or (len(buf) > 1
+                                        and buf[1] not in (UART_CMD_WRITE, UART_CMD_READ)):
                 buf.clear()
-                self._emit(bytes([0xEE, 0x06]))  # WRONG_START_BYTE
+                self._emit(bytes([UART_REPLY_STATUS, UART_WRONG_START_BYTE]))
                 return
             if len(buf) < 4:
                 return
             cmd, reg, n = buf[1], buf[2], buf[3]
             if n == 0:
                 del buf[:4]
-                self._emit(bytes([0xEE, 0x09]))  # MIN_LENGTH_ERROR
+                self._emit(bytes([UART_REPLY_STATUS, UART_MIN_LENGTH]))
                 continue
-            if n > 128:
+            if n > UART_MAX_LEN:
                 buf.clear()
-                self._emit(bytes([0xEE, 0x08]))  # MAX_LENGTH_ERROR
+                self._emit(bytes([UART_REPLY_STATUS, UART_MAX_LENGTH]))
                 return
-            if cmd == 0x01:
+            if cmd == UART_CMD_READ:
                 del buf[:4]
                 self._uart_read(reg, n)
                 continue
@@ -542,30 +663,30 @@ class Bno055Model(RegisterFileModel):
         for a in range(reg, reg + n):
             d = self._def(a)
             if d is None or not d.readable:
-                self._emit(bytes([0xEE, 0x04]))  # REGMAP_INVALID_ADDRESS
+                self._emit(bytes([UART_REPLY_STATUS, UART_INVALID_ADDRESS]))
                 return
         data = self.read_burst(reg, n)
-        self._emit(bytes([0xBB, n]) + data)
+        self._emit(bytes([UART_REPLY_READ, n]) + data)
 
     def _uart_write(self, reg: int, payload: bytes) -> None:
         for i in range(len(payload)):
             d = self._def(reg + i)
             if d is None:
-                self._emit(bytes([0xEE, 0x04]))
+                self._emit(bytes([UART_REPLY_STATUS, UART_INVALID_ADDRESS]))
                 return
             if not d.writable:
-                self._emit(bytes([0xEE, 0x05]))  # REGMAP_WRITE_DISABLED
+                self._emit(bytes([UART_REPLY_STATUS, UART_WRITE_DISABLED]))
                 return
             if (self.uart_reject_op_mode_writes and reg + i not in ANY_MODE_WRITABLE
                     and not self.in_config()):
-                self._emit(bytes([0xEE, 0x05]))
+                self._emit(bytes([UART_REPLY_STATUS, UART_WRITE_DISABLED]))
                 return
         resets = self.commanded_resets
         for i, b in enumerate(payload):
             self.write_reg(reg + i, b)
             if self.commanded_resets != resets:
                 return  # RST_SYS: the chip resets and never answers [LNX-bno055-ser]
-        self._emit(bytes([0xEE, 0x01]))
+        self._emit(bytes([UART_REPLY_STATUS, UART_WRITE_SUCCESS]))
 
 
 def _valid_axis_map(value: int) -> bool:

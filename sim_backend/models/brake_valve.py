@@ -26,19 +26,21 @@ from __future__ import annotations
 import math
 
 from sim_backend.buses import SimGpioLine
-from sim_backend.device_model import DeviceModel
+from sim_backend.device_model import ContractSpec, DeviceModel
 from sim_backend.world import World
 
 
 class BrakeValveModel(DeviceModel):
     compatible = "generic,brake-valve"
     GPIO_LINES = ("valve_primary", "valve_secondary", "pressure_switch")
-    CONTRACT = {
-        "interface": "gpio",
-        "quantities": {"pressure_switch": (0.0, 1.0)},
-        "poll_period_ns": 10_000_000,
-        "settle_ns": 0,
-    }
+    CONTRACT = ContractSpec(
+        interface="gpio",
+        quantities={"pressure_switch": (0.0, 1.0)},
+        # a binary input: 0.0 or 1.0, so any wrong reading is off by 1
+        tolerances={"pressure_switch": 0.5},
+        poll_period_ns=10_000_000,
+        settle_ns=0,
+    )
 
     def __init__(self, world: World, name: str, params: dict | None = None) -> None:
         super().__init__(world, name, params)

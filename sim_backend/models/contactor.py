@@ -5,19 +5,21 @@ and the pack model see."""
 from __future__ import annotations
 
 from sim_backend.buses import SimGpioLine
-from sim_backend.device_model import DeviceModel
+from sim_backend.device_model import ContractSpec, DeviceModel
 from sim_backend.world import World
 
 
 class ContactorModel(DeviceModel):
     compatible = "generic,contactor"
     GPIO_LINES = ("coil", "aux")
-    CONTRACT = {
-        "interface": "gpio",
-        "quantities": {"closed": (0.0, 1.0)},
-        "poll_period_ns": 20_000_000,
-        "settle_ns": 0,
-    }
+    CONTRACT = ContractSpec(
+        interface="gpio",
+        quantities={"closed": (0.0, 1.0)},
+        # a binary input: 0.0 or 1.0, so any wrong reading is off by 1
+        tolerances={"closed": 0.5},
+        poll_period_ns=20_000_000,
+        settle_ns=0,
+    )
 
     def __init__(self, world: World, name: str, params: dict | None = None) -> None:
         super().__init__(world, name, params)

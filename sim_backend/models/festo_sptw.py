@@ -15,22 +15,42 @@ given output (e.g. a transmitter signalling failure at 3.75 mA).
 
 from __future__ import annotations
 
-from sim_backend.device_model import DeviceModel
+from sim_backend.device_model import ContractSpec, DeviceModel
 from sim_backend.world import World
+
+# the generic transmitter scalings, this model's own transcription (the driver has its own)
+LOOP_ZERO_A = 4e-3  # 4-20 mA: live zero at Pmin
+LOOP_SPAN_A = 16e-3  # 4 .. 20 mA over Pmin .. Pmax
+VOLTAGE_SPAN_V = 10.0  # 0-10 V over Pmin .. Pmax
+
+_CONTRACT_ADC_BITS, _CONTRACT_ADC_FS_V = 12, 1.8
+
+
+def pressure_per_count_pa(output: str, span_pa: float, volts_per_count: float,
+                          shunt_ohm: float = 75.0, divider_ratio: float = 0.15) -> float:
+    """Pressure of one ADC count at the pin, for the given wiring and range."""
+    if output == "current":
+        return volts_per_count / shunt_ohm / LOOP_SPAN_A * span_pa
+    return volts_per_count / divider_ratio / VOLTAGE_SPAN_V * span_pa
 
 
 class FestoSptwModel(DeviceModel):
     compatible = "festo,sptw"
-    CONTRACT = {
-        "interface": "adc",
-        "mount": {"adc_bits": 12, "adc_full_scale_v": 1.8},
-        "driver_params": {"output": "current", "shunt_ohm": 75.0, "pmin_pa": 0.0,
-                          "pmax_pa": 200_000.0, "stuck_after": 0},
-        "model_params": {"output": "current", "shunt_ohm": 75.0, "pmin_pa": 0.0,
-                         "pmax_pa": 200_000.0},
-        "quantities": {"pressure_pa": (5_000.0, 195_000.0)},
-        "poll_period_ns": 10_000_000,
-    }
+    CONTRACT = ContractSpec(
+        interface="adc",
+        mount={"adc_bits": _CONTRACT_ADC_BITS, "adc_full_scale_v": _CONTRACT_ADC_FS_V},
+        driver_params={"output": "current", "shunt_ohm": 75.0, "pmin_pa": 0.0,
+                       "pmax_pa": 200_000.0, "stuck_after": 0},
+        model_params={"output": "current", "shunt_ohm": 75.0, "pmin_pa": 0.0,
+                      "pmax_pa": 200_000.0},
+        quantities={"pressure_pa": (5_000.0, 195_000.0)},
+        # the ADC rounds to the nearest count and noise is off: half a count, in Pa, plus a
+        # hair for the float arithmetic
+        tolerances={"pressure_pa": 0.5 * pressure_per_count_pa(
+            "current", 200_000.0, _CONTRACT_ADC_FS_V / (2**_CONTRACT_ADC_BITS - 1),
+            shunt_ohm=75.0) + 1e-6},
+        poll_period_ns=10_000_000,
+    )
 
     def __init__(self, world: World, name: str, params: dict | None = None) -> None:
         super().__init__(world, name, params)
@@ -84,9 +104,9 @@ class FestoSptwModel(DeviceModel):
             return self._forced
         frac = (self.pressure() - self.pmin_pa) / (self.pmax_pa - self.pmin_pa) + self.zero_error
         if self.output == "current":
-            i = 4e-3 + 16e-3 * frac + self.noise(self.noise_a)
+            i = LOOP_ZERO_A + LOOP_SPAN_A * frac + self.noise(self.noise_a)
             return min(max(i, self.sat_low_a), self.sat_high_a)
-        u = 10.0 * frac + self.noise(self.noise_out_v)
+        u = VOLTAGE_SPAN_V * frac + self.noise(self.noise_out_v)
         return min(max(u, 0.0), self.sat_high_v)
 
     def adc_voltage(self) -> float:

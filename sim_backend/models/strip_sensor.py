@@ -28,22 +28,29 @@ import math
 from collections.abc import Iterable
 
 from sim_backend.buses import SimGpioLine
-from sim_backend.device_model import DeviceModel
-from sim_backend.models.tachometer import SubstepMotion
+from sim_backend.device_model import ContractSpec, DeviceModel
+from sim_backend.models.tachometer import EDGE_TIME_ERROR_NS, SubstepMotion
 from sim_backend.world import World
+
+
+def speed_tolerance_mps(speed_max_mps: float, spacing_m: float) -> float:
+    """Largest speed error of an exact A->B time of flight at the top speed when the time
+    difference is off by ``EDGE_TIME_ERROR_NS`` (edges at integer ns): v^2 * dt / spacing."""
+    return speed_max_mps ** 2 * EDGE_TIME_ERROR_NS * 1e-9 / spacing_m
 
 
 class StripSensorModel(DeviceModel, SubstepMotion):
     compatible = "pepperl,ml100"
     GPIO_LINES = ("strip_a", "strip_b")
-    CONTRACT = {
-        "interface": "gpio",
-        "mount": {},
-        "driver_params": {"sensor_spacing_m": 0.05, "max_speed_mps": 100.0},
-        "model_params": {"sensor_spacing_m": 0.05},
-        "quantities": {"speed_mps": (2.0, 100.0)},
-        "poll_period_ns": 10_000_000,
-    }
+    CONTRACT = ContractSpec(
+        interface="gpio",
+        mount={},
+        driver_params={"sensor_spacing_m": 0.05, "max_speed_mps": 100.0},
+        model_params={"sensor_spacing_m": 0.05},
+        quantities={"speed_mps": (2.0, 100.0)},
+        tolerances={"speed_mps": speed_tolerance_mps(100.0, 0.05)},
+        poll_period_ns=10_000_000,
+    )
 
     def __init__(self, world: World, name: str, params: dict | None = None) -> None:
         super().__init__(world, name, params)

@@ -25,8 +25,18 @@ import math
 from collections.abc import Callable, Iterable
 
 from sim_backend.buses import SimGpioLine
-from sim_backend.device_model import DeviceModel
+from sim_backend.device_model import ContractSpec, DeviceModel
 from sim_backend.world import World
+
+#: edges sit at the first integer ns past the exact crossing, so an interval between two
+#: edges is off by less than 1 ns; 2 ns leaves room for the float angle arithmetic
+EDGE_TIME_ERROR_NS = 2.0
+
+
+def omega_tolerance_radps(omega_max_radps: float, ppr: int) -> float:
+    """Largest omega error of an exact period measurement over one pitch at the top speed
+    when each interval is off by ``EDGE_TIME_ERROR_NS``: omega^2 * dt / pitch."""
+    return omega_max_radps ** 2 * EDGE_TIME_ERROR_NS * 1e-9 / (2 * math.pi / ppr)
 
 
 def monotone_hermite(x0: float, v0: float, x1: float, v1: float,
@@ -152,14 +162,15 @@ class SubstepMotion:
 class TachometerModel(DeviceModel, SubstepMotion):
     compatible = "generic,tachometer"
     GPIO_LINES = ("tach",)
-    CONTRACT = {
-        "interface": "gpio",
-        "mount": {},
-        "driver_params": {"ppr": 8},
-        "model_params": {"ppr": 8},
-        "quantities": {"omega_radps": (5.0, 600.0)},
-        "poll_period_ns": 10_000_000,
-    }
+    CONTRACT = ContractSpec(
+        interface="gpio",
+        mount={},
+        driver_params={"ppr": 8},
+        model_params={"ppr": 8},
+        quantities={"omega_radps": (5.0, 600.0)},
+        tolerances={"omega_radps": omega_tolerance_radps(600.0, 8)},
+        poll_period_ns=10_000_000,
+    )
 
     def __init__(self, world: World, name: str, params: dict | None = None) -> None:
         super().__init__(world, name, params)

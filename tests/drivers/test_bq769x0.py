@@ -268,11 +268,12 @@ def test_sample_values_and_cc_sign() -> None:
     s = rig.next_sample()
     assert len(s.cell_v) == 12
     assert all(abs(v - 3.2) <= 0.00038 for v in s.cell_v[:11])
-    assert abs(s.cell12_v - 3.45) <= 0.00038
+    assert abs(s.quantity_value("cell12_v") - 3.45) <= 0.00038
     assert abs(s.pack_v - (11 * 3.2 + 3.45)) <= 4 * 0.00038
     assert s.current_a == pytest.approx(20.0, abs=0.00844)
     assert rig.model.regs[CC_HI] & 0x80  # discharge reads negative on the chip (cc_sign -1)
-    assert s.ts2_c == pytest.approx(40.0, abs=0.05) and s.ts1_c == pytest.approx(25.0, abs=0.05)
+    assert s.temps_c[1] == pytest.approx(40.0, abs=0.05)
+    assert s.temps_c[0] == pytest.approx(25.0, abs=0.05)
     assert s.faults == frozenset() and not s.chg_on and not s.dsg_on
     # shorted inputs (VC4, VC9, VC14) read the offset residual, not a cell
     vc4 = rig.model.regs[0x0C + 6] << 8 | rig.model.regs[0x0C + 7]
@@ -603,10 +604,10 @@ def test_each_variant_reads_its_cells(compat: str) -> None:
 def test_driver_param_checks() -> None:
     rig = make_rig(probe=False)
     with pytest.raises(DriverError):
-        Bq769x0("x", rig.drv.handle, {})  # the family class needs a variant
-    assert Bq769x0("x", rig.drv.handle, {"variant": "bq76940"}).variant.inputs == 15
-    with pytest.raises(DriverError):
-        Bq76940("x", rig.drv.handle, {"variant": "bq76920"})
+        Bq769x0("x", rig.drv.handle, {})  # the family class has no variant
+    assert Bq76940("x", rig.drv.handle, {}).variant.inputs == 15
+    with pytest.raises(DriverError, match="params.variant"):
+        Bq76940("x", rig.drv.handle, {"variant": "bq76920"})  # the class names the variant
     with pytest.raises(DriverError):
         Bq76940("x", rig.drv.handle, {"cells": 16})
     with pytest.raises(DriverError):
@@ -650,6 +651,6 @@ def test_cell_source_may_register_after_the_model() -> None:
     rig = Rig(world, clock, m, drv)  # type: ignore[arg-type]
     rig.next_sample()
     s = rig.next_sample()
-    assert len(s.cell_v) == 9 and s.cell9_v == pytest.approx(3.0, abs=0.0004)
+    assert len(s.cell_v) == 9 and s.cell_v[8] == pytest.approx(3.0, abs=0.0004)
     drv.set_balancing([8])  # cell 9 sits on input 10 (VC9-VC8 shorted)
     assert src.balance_a.tolist() == [0.0] * 8 + [0.05]

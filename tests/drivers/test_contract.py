@@ -96,7 +96,7 @@ def contract_failures(compatible: str, n_values: int = N_VALUES,
             except AssertionError as exc:
                 failures.append(str(exc))
                 break
-            got = getattr(sample, quantity)
+            got = sample.quantity_value(quantity)
             if not abs(got - value) <= tol:
                 failures.append(f"{compatible}.{quantity}: set {value}, read {got}, "
                                 f"tolerance {tol}")

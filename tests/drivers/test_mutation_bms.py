@@ -67,7 +67,7 @@ def worst_error(pair: str, quantities: tuple[str, ...], driver_params: dict[str,
                     if sample is not None:
                         break
             assert sample is not None
-            worst = max(worst, abs(getattr(sample, q) - value) / spec.tolerances[q])
+            worst = max(worst, abs(sample.quantity_value(q) - value) / spec.tolerances[q])
     return worst
 
 

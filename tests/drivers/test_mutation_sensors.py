@@ -42,18 +42,49 @@ N_VALUES = 8
 def mutate(monkeypatch: pytest.MonkeyPatch, owner: object, name: str, old: str, new: str,
            nth: int = 0) -> None:
     """Recompile ``owner.name`` from its source with the ``nth`` occurrence of ``old``
-    replaced by ``new``, in the driver module's globals, and patch it in."""
+    replaced by ``new``, in the driver module's globals, and patch it in.
+
+    A property is recompiled from its getter and patched in as a property; a method that
+    calls ``super()`` gets the explicit two-argument form (the recompiled function has no
+    ``__class__`` cell)."""
     fn = inspect.getattr_static(owner, name)
-    target = fn.__func__ if isinstance(fn, staticmethod) else fn
+    is_property = isinstance(fn, property)
+    target = fn.fget if is_property else fn.__func__ if isinstance(fn, staticmethod) else fn
     src = textwrap.dedent(inspect.getsource(target))
     at = -1
     for _ in range(nth + 1):
         at = src.find(old, at + 1)
         assert at >= 0, f"{name}: {old!r} (occurrence {nth}) not in the source"
     src = src[:at] + new + src[at + len(old):]
+    if is_property:
+        src = src.replace("@property\n", "", 1)
+    if isinstance(owner, type):
+        src = src.replace("super()", f"super({owner.__name__}, self)")
     ns: dict[str, object] = {}
     exec(compile(src, f"<mutant of {name}>", "exec"), target.__globals__, ns)
-    monkeypatch.setattr(owner, name, ns[name])
+    monkeypatch.setattr(owner, name, property(ns[name]) if is_property else ns[name])
+
+
+def mutate_where(monkeypatch: pytest.MonkeyPatch, owner: object, old: str, new: str) -> None:
+    """``mutate`` the one function, method or property of ``owner`` (a class, or a module's
+    own functions) whose source holds ``old``: the flip names the token, not the method, so
+    it survives a method being renamed or split."""
+    if isinstance(owner, type):
+        members = vars(owner).items()
+    else:
+        members = ((n, v) for n, v in vars(owner).items()
+                   if inspect.isfunction(v) and v.__module__ == owner.__name__)  # type: ignore[attr-defined]
+    hits = []
+    for name, member in members:
+        fn = member.fget if isinstance(member, property) else getattr(member, "__func__", member)
+        try:
+            source = inspect.getsource(fn) if inspect.isfunction(fn) else ""
+        except OSError:  # generated (a dataclass __init__): no source, nothing to flip
+            source = ""
+        if old in source:
+            hits.append(name)
+    assert len(hits) == 1, f"{owner}: {old!r} in {hits or 'no member'}, want exactly one"
+    mutate(monkeypatch, owner, hits[0], old, new)
 
 
 @dataclass(frozen=True)
@@ -149,7 +180,8 @@ FLIPS = [
                                       "bool(err) != self.error_active_high")),
     Flip(S, "parity_bit sense", src(ssi, "parity_bit", "ones if even else ones ^ 1",
                                     "ones ^ 1 if even else ones")),
-    Flip(S, "angle 2 pi -> pi", src(ssi.SsiEncoder, "_step", "st * 2 * math.pi", "st * math.pi")),
+    Flip(S, "angle 2 pi -> pi", src(ssi.SsiEncoder, "_collect", "st * 2 * math.pi",
+                                    "st * math.pi")),
 ]
 
 
@@ -165,7 +197,9 @@ def test_every_flip_fails_the_contract(flip: Flip, monkeypatch: pytest.MonkeyPat
     assert failures, f"{flip.compatible}: flip {flip.name!r} went through the contract"
 
 
-@pytest.mark.parametrize("chip", ["bmp280", "lm75a", "tmp007", "ssi_encoder"])
+@pytest.mark.parametrize("chip", ["bmp280", "lm75a", "tmp007", "ssi_encoder", "bno055",
+                                  "festo_sptw", "tachometer", "strip_sensor", "brake_valve",
+                                  "contactor"])
 def test_models_import_nothing_from_drivers(chip: str) -> None:
     """An oracle that asks the code under test how to encode checks nothing."""
     path = Path(__file__).resolve().parents[2] / "sim_backend" / "models" / f"{chip}.py"

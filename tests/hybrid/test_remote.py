@@ -17,7 +17,7 @@ from hal.errors import NackError
 from hal.i2c import I2cMsg
 from hal.remote import RemoteCallError, RemoteI2cBus, RemoteLink, rebuild_error, serve_request
 from sim_backend.buses import SimI2cBus
-from tests.drivers.test_contract import _pairs, make_pair, poll_until_sample
+from tests.drivers.test_contract import _pairs, make_pair, poll_until_sample, tolerance
 
 
 class LoopbackConnection:
@@ -71,8 +71,8 @@ def test_every_driver_reads_its_model_through_the_remote_proxies(compatible: str
         value = float(np.interp(0.37, [0, 1], [lo, hi]))
         model.set_physical(quantity, value)
         poll_until_sample(clock, remote, period)
-        got = getattr(poll_until_sample(clock, remote, period), quantity)
-        assert abs(got - value) <= remote.resolution(quantity), (compatible, quantity, got)
+        got = poll_until_sample(clock, remote, period).quantity_value(quantity)
+        assert abs(got - value) <= tolerance(spec, remote, quantity), (compatible, quantity, got)
     assert remote.health.errors == 0
     assert conn.requests > 0  # every access went through the link
 
