@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import can
 
-from boards.loader import NODE_ORDER, mount_sim
+from boards.loader import load_pod_layout, mount_sim
 from bus.dictionary import MessageDictionary
 from drivers.registry import driver_classes
 from firmware.nodes import NODE_CLASSES
@@ -63,9 +64,13 @@ class HybridHost:
 
 
 def build_hybrid_host(seed: int, world_config: dict[str, Any] | None = None,
-                      node_params: dict[str, dict[str, Any]] | None = None) -> HybridHost:
+                      node_params: dict[str, dict[str, Any]] | None = None,
+                      board_dir: Path | None = None) -> HybridHost:
+    """The simulated pod, its handle table and the node specs; ``board_dir`` as in
+    ``boards.loader.mount_sim`` (the board files, sim/pod.toml and overlays to use)."""
     pod, _boards, dictionary, parts, pod_parts = mount_sim(
-        seed, world_config=world_config, node_params=node_params)
+        seed, world_config=world_config, node_params=node_params, board_dir=board_dir)
+    layout = load_pod_layout(board_dir)
     handles: list[tuple[str, Any]] = []
     shared: dict[int, int] = {}  # id(host object) -> handle id: an I2C bus is shared
 
@@ -77,11 +82,11 @@ def build_hybrid_host(seed: int, world_config: dict[str, Any] | None = None,
         return shared[key]
 
     specs = []
-    for part in sorted(parts, key=lambda p: NODE_ORDER.get(p.node, 9)):
+    for part in sorted(parts, key=lambda p: layout.rank(p.node)):
         devices = []
         for dev, h in part.devices:
             devices.append({"name": dev.name, "compatible": dev.compatible,
-                            "params": dict(dev.params),
+                            "params": dict(dev.params), "poll_hz": dev.poll_hz,
                             "handle": _export_handle(dev.transport, h, register)})
         specs.append(NodeSpec(part.node, dict(part.config), devices))
     return HybridHost(pod, dictionary, handles, specs, dict(pod_parts))
@@ -241,5 +246,6 @@ def build_hybrid_node(spec: NodeSpec, link: RemoteLink, can_spec: str,
     bus = LockstepStampedBus(open_can_bus(can_spec, restart=False), clock)
     ctx = NodeContext(name=spec.node, clock=clock, can_bus=bus, dictionary=MessageDictionary(),
                       devices=devices, config=dict(spec.config),
-                      log=logging.getLogger(f"pod.{spec.node}"))
+                      log=logging.getLogger(f"pod.{spec.node}"),
+                      device_rates={d["name"]: d["poll_hz"] for d in spec.devices})
     return NODE_CLASSES[spec.node](ctx), clock

@@ -27,8 +27,8 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-from boards.loader import Assembly
-from boards.schema import BoardFile, BoardFileError, DeviceCfg, GpioCfg
+from boards.loader import POD, Assembly
+from boards.schema import BoardFile, BoardFileError, DeviceCfg, GpioCfg, device_rates
 from bus.dictionary import MessageDictionary
 from drivers.base import DriverError
 from drivers.registry import driver_classes
@@ -50,7 +50,6 @@ GPIO_DIRECTIONS: dict[str, tuple[str, ...]] = {
     "pepperl,ml100": ("in_edges", "in_edges"),
     "generic,tachometer": ("in_edges",),
 }
-NODE_ORDER = {"power": 0, "rear": 1, "front": 2, "nav": 3, "vehicle": 4}
 #: register layout of the I2C chips whose registers are not auto-incrementing bytes, for
 #: SMBus-only adapters (``hal/linux/i2c.py``): one pointer per 16-bit register, MSB first
 #: (LM75A [NXP LM75A datasheet rev 04 p6], TMP007 [Linux drivers/iio/temperature/tmp007.c]);
@@ -170,8 +169,9 @@ def build_board(board: BoardFile, *, handles: LinuxHandles | None = None,
         params = dict(board.node[node_name].params) if node_name in board.node else {}
         ctx = NodeContext(name=node_name, clock=clock, can_bus=buses.get(node_name),
                           dictionary=dictionary, devices=devices[node_name], config=params,
-                          log=logging.getLogger(f"pod.{node_name}"))
+                          log=logging.getLogger(f"pod.{node_name}"),
+                          device_rates=device_rates(board, node_name))
         nodes.append(NODE_CLASSES[node_name](ctx))
-    nodes.sort(key=lambda n: NODE_ORDER.get(n.name, 9))
+    nodes.sort(key=lambda n: POD.rank(n.name))
     return Assembly(clock=clock, nodes=nodes, boards=[board],
                     extras={"handles": h, "can_buses": buses, "can_link": link})

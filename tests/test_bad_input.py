@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from firmware import cli
+from harness import cli
 
 BASE = "name: bad\nduration_s: 20\n"
 
@@ -181,3 +181,105 @@ def test_malformed_board_files_are_refused(tmp_path: Path, content: bytes,
     rc = cli.main(["--backend", "linux", "--board", str(board)])
     line = _one_line(capsys)
     assert rc == 2 and str(board) in line
+
+
+# --- board files: a bad driver param is refused on every backend, naming the field ----------
+
+def _board_dir(tmp_path: Path, old: str = "osrs_p = 4", new: str = "osrs_p = 3") -> Path:
+    """The packaged board files, copied, with one param of the front board changed."""
+    import shutil
+
+    from boards.loader import BOARD_DIR
+
+    d = tmp_path / "boards"
+    d.mkdir()
+    for p in BOARD_DIR.glob("*.toml"):
+        shutil.copy(p, d / p.name)
+    front = d / "sama5d27_front.toml"
+    text = front.read_text()
+    assert old in text
+    front.write_text(text.replace(old, new, 1))
+    return d
+
+
+BAD_PARAMS = {
+    "value": ("osrs_p = 4", "osrs_p = 3", "devices[0].params.osrs_p", "(value 3)"),
+    "unknown_key": ("osrs_p = 4", "osrs_pressure = 4", "devices[0].params.osrs_pressure",
+                    "Extra inputs"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PARAMS))
+def test_sim_run_with_a_bad_board_param(tmp_path: Path, case: str,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    old, new, field, why = BAD_PARAMS[case]
+    d = _board_dir(tmp_path, old, new)
+    out = tmp_path / "out"
+    rc = cli.main(["--boards", str(d), "--scenario", "smoke", "--out", str(out), "--quiet"])
+    line = _one_line(capsys)
+    assert rc == 2, line
+    assert str(d / "sama5d27_front.toml") in line and field in line and why in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PARAMS))
+def test_linux_run_with_a_bad_board_param(tmp_path: Path, case: str,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """No hardware here: the field is named, not hidden behind "missing hardware"."""
+    from boards import main as board_main
+
+    old, new, field, why = BAD_PARAMS[case]
+    bad = _board_dir(tmp_path, old, new) / "sama5d27_front.toml"
+    for argv, run in ((["--backend", "linux", "--board", str(bad)], cli.main),
+                      (["--board", str(bad)], board_main.main)):
+        rc = run(argv)
+        line = _one_line(capsys)
+        assert rc == 2, line
+        assert str(bad) in line and field in line and why in line
+        assert "missing hardware" not in line
+
+
+def test_boards_flag_checks(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = cli.main(["--boards", str(tmp_path / "none"), "--scenario", "smoke", "--quiet",
+                   "--out", str(tmp_path / "o")])
+    assert rc == 2 and "--boards" in _one_line(capsys)
+    rc = cli.main(["--backend", "linux", "--board", "x.toml", "--boards", str(tmp_path)])
+    assert rc == 2 and "--boards is for the sim backend" in _one_line(capsys)
+    assert not (tmp_path / "o").exists()
+
+
+# --- hil-run check -------------------------------------------------------------------------
+
+def test_check_passes_the_packaged_boards(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["check"]) == 0
+    cap = capsys.readouterr()
+    lines = cap.out.strip().splitlines()
+    assert cap.err == "" and len(lines) == 5 and all(ln.startswith("OK ") for ln in lines)
+    assert any("sama5d27_power.toml" in ln and "overlay" in ln for ln in lines)
+
+
+def test_check_names_the_bad_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    d = _board_dir(tmp_path)
+    bad, good = d / "sama5d27_front.toml", d / "bbb_nav.toml"
+    assert cli.main(["check", "--board", str(good), "--board", str(bad)]) == 2
+    cap = capsys.readouterr()
+    assert cap.out.startswith(f"OK {good}") and cap.out.count("\n") == 1
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in cap.err
+    assert err[0].startswith("hil-run check: error: ") and str(bad) in err[0]
+    assert "devices[0].params.osrs_p" in err[0] and "(value 3)" in err[0]
+    # the whole directory: four good boards, one bad
+    assert cli.main(["check", "--boards", str(d)]) == 2
+    cap = capsys.readouterr()
+    assert cap.out.count("\nOK ") + cap.out.startswith("OK ") == 4
+    assert "devices[0].params.osrs_p" in cap.err
+
+
+def test_check_refuses_a_bad_overlay(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    d = _board_dir(tmp_path, "osrs_p = 4", "osrs_p = 8")
+    (d / "sim").mkdir()
+    (d / "sim" / "sama5d27_front.toml").write_text("[devices.bmp281]\nmodel = {}\n")
+    assert cli.main(["check", "--board", str(d / "sama5d27_front.toml")]) == 2
+    assert "devices.bmp281" in _one_line(capsys)
+    assert cli.main(["check", "--boards", str(tmp_path / "nope")]) == 2
+    assert "no such directory" in _one_line(capsys)

@@ -176,7 +176,7 @@ def test_front_board_serial_ports_and_bno055_uart_transport() -> None:
     board = load_boards(["bbb_nav"], "linux")[0]
     board.serial.append(SerialPortCfg(name="imu_uart", device="/dev/ttyS2", baudrate=115200))
     board.devices[0] = DeviceCfg(name="bno055", compatible="bosch,bno055", node="nav",
-                                 bus="imu_uart", transport="bno055_uart")
+                                 bus="imu_uart", transport="bno055_uart", poll_hz=100)
     asm = linux_build.build_board(board, handles=LinuxHandles(openers=fake_openers()))
     try:
         h = asm.nodes[0].devices["bno055"].handle
@@ -198,10 +198,11 @@ def test_missing_hardware_is_one_error_listing_everything_and_closes_the_rest() 
 
 
 def test_gpio_direction_table_limits() -> None:
-    dev = DeviceCfg(name="c", compatible="generic,contactor", node="power", lines=[1, 2, 3])
+    dev = DeviceCfg(name="c", compatible="generic,contactor", node="power", lines=[1, 2, 3],
+                    poll_hz=50)
     with pytest.raises(BoardFileError, match="at most 2"):
         linux_build.gpio_directions(dev, object)
-    dev = DeviceCfg(name="x", compatible="vendor,unknown", node="power", lines=[4, 5])
+    dev = DeviceCfg(name="x", compatible="vendor,unknown", node="power", lines=[4, 5], poll_hz=50)
     assert linux_build.gpio_directions(dev, object) == ["in_edges", "in_edges"]
 
     class Declares:
