@@ -13,12 +13,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from pydantic import Field
+
 from firmware.nav.attitude import AttitudeAverager
 from firmware.nav.paper_kf import PaperHierarchicalKF
 from firmware.nav.pose_ekf import PoseEstimator
 from firmware.nav.types import NavInputs, PaperKFConfig, PoseEstimate, PoseEstimatorConfig
-from firmware.nodes.health_watch import HealthWatch, watch_task
-from firmware.runtime.node import Node, Task
+from firmware.runtime.node import Node, NodeConfig
+from firmware.runtime.topic_types import StripUsed
 from firmware.vehicle.profile import RunPlan
 from firmware.vehicle.state_machine import PodState
 
@@ -30,29 +32,46 @@ class NavigationController(Node):
     tick_hz = 100
     heartbeat_message = "HB_NAV"
 
+    class Config(NodeConfig):
+        """Track geometry and pod constants (the run plan states them for a run), and the
+        planned profile the estimator's prediction follows."""
+
+        wheel_radius_m: float = Field(0.1, gt=0.0, le=2.0)
+        encoder_counts_per_rev: int = Field(8192, gt=0, le=1 << 24)
+        strip_spacing_m: float = Field(30.48, gt=0.0, le=1000.0)
+        track_length_m: float = Field(1250.0, gt=0.0, le=100_000.0)
+        #: the encoder count reaches the filter over CAN, up to a frame time plus a tick
+        #: old; its error is the speed times that timing uncertainty, not the 1/sqrt(12)
+        #: count quantisation alone
+        encoder_sigma_counts: float = Field(20.0, gt=0.0)
+        accel_mps2: float = Field(4.0, gt=0.0, le=30.0)
+        top_speed_mps: float = Field(25.0, gt=0.0, le=200.0)
+        brake_decel_mps2: float = Field(8.0, gt=0.0, le=30.0)
+
+    cfg: Config
+    DEVICES = ("bno055",)
+    TASKS = (  # name, Hz, budget us, phase, method
+        ("estimate", 100, 500, "logic", "_estimate"),
+        ("send_pose", 100, 200, "tx", "_send_pose"),
+        ("send_status", 10, 200, "tx", "_send_status"),
+    )
+
     def setup(self) -> None:
-        c = self.config
-        geometry = {
-            "wheel_radius_m": float(c.get("wheel_radius_m", 0.1)),
-            "encoder_counts_per_rev": int(c.get("encoder_counts_per_rev", 8192)),
-            "strip_spacing_m": float(c.get("strip_spacing_m", 30.48)),
-            "track_length_m": float(c.get("track_length_m", 1250.0)),
-        }
-        # the encoder count reaches the filter over CAN, up to a frame time plus a tick old;
-        # its error is the speed times that timing uncertainty, not the 1/sqrt(12) count
-        # quantisation alone
+        c = self.cfg
+        geometry = {"wheel_radius_m": c.wheel_radius_m,
+                    "encoder_counts_per_rev": c.encoder_counts_per_rev,
+                    "strip_spacing_m": c.strip_spacing_m, "track_length_m": c.track_length_m}
         self.ours = PoseEstimator(PoseEstimatorConfig(
-            **geometry, encoder_sigma_counts=float(c.get("encoder_sigma_counts", 20.0))))
-        self.wheel_radius_m = geometry["wheel_radius_m"]
+            **geometry, encoder_sigma_counts=c.encoder_sigma_counts))
+        self.wheel_radius_m = c.wheel_radius_m
         self.counts_per_m = geometry["encoder_counts_per_rev"] / (2 * math.pi
                                                                  * self.wheel_radius_m)
         # an 8-byte frame at the DBC bitrate (worst case 135 bits) is ~0.27 ms on the wire
         self.frame_time_s = 135 / float(self.dict.bitrate)
         self.paper = PaperHierarchicalKF(PaperKFConfig(**geometry))
         self.attitude = AttitudeAverager()
-        self.plan = RunPlan(accel_mps2=float(c.get("accel_mps2", 4.0)),
-                            top_speed_mps=float(c.get("top_speed_mps", 25.0)),
-                            brake_decel_mps2=float(c.get("brake_decel_mps2", 8.0)))
+        self.plan = RunPlan(accel_mps2=c.accel_mps2, top_speed_mps=c.top_speed_mps,
+                            brake_decel_mps2=c.brake_decel_mps2)
         self.vc_state = PodState.BOOT
         self.launch_t: int | None = None
         self.rear_imu: tuple[int, float] | None = None
@@ -77,21 +96,7 @@ class NavigationController(Node):
         self.subscribe("VC_BRAKE_CMD", self._on_brake_cmd)
         self.motor_on = False
         self.brake_level = 0
-        self.probe_devices()
-        self.health_watch = HealthWatch(self.devices)
         super().setup()
-
-    def rate_table(self) -> list[Task]:
-        tasks = []
-        if "bno055" in self.devices:
-            tasks.append(self.device_task("bno055", 100))
-        tasks += [
-            Task("estimate", 100, 500, self._estimate, "logic"),
-            Task("send_pose", 100, 200, self._send_pose, "tx"),
-            Task("send_status", 10, 200, self._send_status, "tx"),
-        ]
-        tasks.append(watch_task(self.health_watch))
-        return tasks
 
     # receive ------------------------------------------------------------------------------
     def _on_rear_imu(self, sig: dict[str, Any], t_ns: int) -> None:
@@ -177,6 +182,13 @@ class NavigationController(Node):
         if est.strips_missed > missed_before and len(self.strip_miss_events) < 200:
             self.strip_miss_events.append((t_ns, est.strips_missed))
         self.paper_estimate = pe = self.paper.step(inputs)
+        # for the observers (firmware.runtime.topic_types): both poses, each strip used
+        topics = self.topics
+        topics.publish("nav.pose", est, t_ns)
+        topics.publish("nav.pose_paper", pe, t_ns)
+        strip_log = self.ours.strip_log
+        for t_edge, j in strip_log[topics.appended("nav.strip_used"):]:
+            topics.append("nav.strip_used", StripUsed(int(t_edge), int(j)), t_ns)
         self.attitude_estimate = self.attitude.step(t_ns, inputs.imu_quat)
         self.estimates.append((t_ns, est.position_m, est.velocity_mps, est.accel_mps2,
                                pe.position_m, pe.velocity_mps, pe.accel_mps2))
@@ -186,20 +198,14 @@ class NavigationController(Node):
             self.raise_emergency(reason, 0, t_ns)
 
     # transmit -----------------------------------------------------------------------------
-    @staticmethod
-    def _clip(v: float, lo: float, hi: float, step: float) -> float:
-        return min(max(round(v / step) * step, lo), hi)
-
     def _send_pose(self, t_ns: int) -> None:
         e = self.estimate
         if e is None:
             return
         valid = not e.diverged and bool(e.active_sources & {"encoder", "tach", "strips"})
         self.send("NAV_POSE", {
-            "position_m": self._clip(e.position_m, 0.0, 16777.215, 0.001),
-            "velocity_mps": self._clip(e.velocity_mps, -327.68, 327.67, 0.01),
-            "accel_mps2": self._clip(e.accel_mps2, -327.68, 327.67, 0.01),
-            "valid": int(valid), "diverged": int(e.diverged),
+            "position_m": e.position_m, "velocity_mps": e.velocity_mps,
+            "accel_mps2": e.accel_mps2, "valid": int(valid), "diverged": int(e.diverged),
             "counter": self._count("pose", 16)})
 
     def _send_status(self, t_ns: int) -> None:
@@ -209,26 +215,22 @@ class NavigationController(Node):
         p = self.paper_estimate
         if p is not None:  # the paper's estimate, for comparison, at 10 Hz
             self.send("NAV_POSE_PAPER", {
-                "position_m": self._clip(p.position_m, 0.0, 16777.215, 0.001),
-                "velocity_mps": self._clip(p.velocity_mps, -327.68, 327.67, 0.01),
-                "accel_mps2": self._clip(p.accel_mps2, -327.68, 327.67, 0.01),
-                "counter": self._count("paper")})
+                "position_m": p.position_m, "velocity_mps": p.velocity_mps,
+                "accel_mps2": p.accel_mps2, "counter": self._count("paper")})
         sources = 0
         for name, bit in SOURCE_BITS.items():
             if name in e.active_sources:
                 sources |= 1 << bit
-        imu_health = self.device_health("bno055")
         self.send("NAV_STATUS", {
-            "strips_seen": min(e.strips_seen, 65535), "strips_missed": min(e.strips_missed, 255),
-            "sources": sources,
-            "position_std_m": self._clip(max(e.position_var, 0.0) ** 0.5, 0.0, 65.535, 0.001),
-            "imu_health": imu_health, "counter": self._count("status")})
+            "strips_seen": e.strips_seen, "strips_missed": e.strips_missed, "sources": sources,
+            "position_std_m": max(e.position_var, 0.0) ** 0.5,  # a negative variance is 0
+            "imu_health": self.sensor_code("bno055", self._fresh("bno055", t_ns, FRESH_NS)),
+            "counter": self._count("status")})
         a = self.attitude_estimate
         self.send("NAV_ATTITUDE", {
-            "roll_deg": self._clip(math.degrees(a.roll_rad), -180.0, 180.0, 0.01),
-            "pitch_deg": self._clip(math.degrees(a.pitch_rad), -90.0, 90.0, 0.01),
-            "yaw_deg": self._clip(math.degrees(a.yaw_rad) % 360.0, 0.0, 360.0, 0.01),
-            "imu_count": min(a.n_sources, 2), "counter": self._count("att")})
+            "roll_deg": math.degrees(a.roll_rad), "pitch_deg": math.degrees(a.pitch_rad),
+            "yaw_deg": math.degrees(a.yaw_rad) % 360.0, "imu_count": a.n_sources,
+            "counter": self._count("att")})
 
     def health_bits(self) -> int:
         return 1 if self.device_health("bno055") else 0

@@ -13,12 +13,13 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from firmware.bms.balancing import BalancingPolicy, make_groups
 from firmware.bms.icc import IccDetector
 from firmware.bms.soc_dekf import DekfConfig, SocDekf
-from firmware.nodes.health_watch import HealthWatch, watch_task
-from firmware.runtime.node import Node, Task
+from firmware.runtime.node import Node, NodeConfig
+from firmware.runtime.topic_types import CellState, IccUpdate, PowerStatus, SocState
 
 FAULT_BIT = {"OV": 0, "UV": 1, "OCD": 2, "SCD": 3, "OT": 4, "ICC": 5, "CRC": 6, "LOST": 7,
              "LIMIT": 8}
@@ -28,18 +29,63 @@ class PowerNode(Node):
     tick_hz = 100
     heartbeat_message = "HB_POWER"
 
+    class Config(NodeConfig):
+        """Pack layout, protection limits, supervision timing, and the LV SOC filter's
+        nominal cell model."""
+
+        #: HV cells in series, split over monitors (BQ76940s ``bq1``..) of
+        #: ``cells_per_monitor`` each
+        hv_cells: int = Field(108, gt=0, le=255)
+        cells_per_monitor: int = Field(12, ge=1, le=15)
+        cell_ov_v: float = Field(3.60, gt=0.0, le=5.0)
+        cell_uv_v: float = Field(2.60, ge=0.0, le=5.0)
+        cell_over_temp_c: float = Field(60.0, gt=-40.0, le=150.0)
+        #: a monitor silent this long is lost (``sensor_failure``, ``bms_crc_failure``)
+        monitor_lost_s: float = Field(1.5, gt=0.0, le=60.0)
+        #: a monitor whose last reading is older than this (one and a half ADC cycles)
+        #: holds back the cell algorithms: ICC, balancing and SOC need one coherent set
+        cell_fresh_s: float = Field(0.375, gt=0.0, le=60.0)
+        #: the vehicle repeats VC_CONTACTOR_CMD at 10 Hz; this long without one (after the
+        #: first) means the supervisor is gone or the bus is jammed: the HV side fails safe
+        contactor_cmd_timeout_s: float = Field(1.0, gt=0.0, le=60.0)
+        #: the LV pack (BQ76920): its cells and the SOC filter's nominal model of one cell
+        #: (the fitted 10 Ah cells)
+        lv_cells: int = Field(4, ge=3, le=5)
+        lv_cell_capacity_ah: float = Field(10.0, gt=0.0, le=1000.0)
+        lv_cell_r0_ohm: float = Field(3.5e-3, gt=0.0, le=1.0)
+        lv_cell_r1_ohm: float = Field(1.8e-3, gt=0.0, le=1.0)
+
+        @model_validator(mode="after")
+        def _monitors_whole(self) -> PowerNode.Config:
+            if self.hv_cells % self.cells_per_monitor:
+                raise ValueError(f"hv_cells {self.hv_cells} do not split into monitors of "
+                                 f"cells_per_monitor {self.cells_per_monitor}")
+            if self.cell_uv_v >= self.cell_ov_v:
+                raise ValueError(f"cell_uv_v {self.cell_uv_v} is not below cell_ov_v "
+                                 f"{self.cell_ov_v}")
+            return self
+
+    cfg: Config
+    TASKS = (  # name, Hz, budget us, phase, method
+        ("bms", 4, 2000, "logic", "_bms_and_publish"),
+        ("contactor", 50, 100, "logic", "_drive_contactor"),
+        ("send_pack", 10, 200, "tx", "_send_pack"),
+        ("send_cells", 50, 200, "tx", "_send_cell_block"),
+        ("send_lv", 1, 200, "tx", "_send_lv"),
+        ("observe", 100, 50, "tx", "_publish_status"),
+    )
+
     def setup(self) -> None:
-        c = self.config
-        self.hv_cells = int(c.get("hv_cells", 108))
-        self.per_monitor = int(c.get("cells_per_monitor", 12))
+        c = self.cfg
+        self.hv_cells = c.hv_cells
+        self.per_monitor = c.cells_per_monitor
         self.monitors = [f"bq{k + 1}" for k in range(self.hv_cells // self.per_monitor)]
-        self.cell_ov_v = float(c.get("cell_ov_v", 3.60))
-        self.cell_uv_v = float(c.get("cell_uv_v", 2.60))
-        self.cell_ot_c = float(c.get("cell_over_temp_c", 60.0))
-        self.monitor_lost_s = float(c.get("monitor_lost_s", 1.5))
-        #: a monitor whose last reading is older than this (one and a half ADC cycles) holds
-        #: back the cell algorithms: ICC, balancing and SOC need one coherent set of cells
-        self.cell_fresh_ns = int(float(c.get("cell_fresh_s", 0.375)) * 1e9)
+        # the limits the run's telemetry draws (alarm_limits)
+        self.cell_ov_v = c.cell_ov_v
+        self.cell_uv_v = c.cell_uv_v
+        self.cell_ot_c = c.cell_over_temp_c
+        self.monitor_lost_ns = int(c.monitor_lost_s * 1e9)
+        self.cell_fresh_ns = int(c.cell_fresh_s * 1e9)
         self.incoherent_cycles = 0
         self.cell_v = np.full(self.hv_cells, np.nan)
         self.cell_t_ns = np.zeros(len(self.monitors), dtype=np.int64)
@@ -54,9 +100,9 @@ class PowerNode(Node):
         self.icc_last_ns: int | None = None
         self.icc_flag_methods: dict[int, str] = {}
         self.soc_initialised = False
-        # the LV pack's 10 Ah cells (sim_backend LV_CELL figures as the filter's nominal model)
-        self.lv_soc_filter = SocDekf(4, DekfConfig(capacity_ah=10.0, r0_ohm=3.5e-3,
-                                                   r1_ohm=1.8e-3), initial_soc=0.5)
+        self.lv_soc_filter = SocDekf(c.lv_cells, DekfConfig(
+            capacity_ah=c.lv_cell_capacity_ah, r0_ohm=c.lv_cell_r0_ohm,
+            r1_ohm=c.lv_cell_r1_ohm), initial_soc=0.5)
         self.lv_initialised = False
         self.fault_bits = 0
         self.flagged_cell = 255
@@ -64,9 +110,7 @@ class PowerNode(Node):
         self.balancing = np.zeros(self.hv_cells, dtype=bool)
         self.balancing_max = 0
         self.contactor_cmd = True
-        #: the vehicle repeats VC_CONTACTOR_CMD at 10 Hz; this long without one (after the
-        #: first) means the supervisor is gone or the bus is jammed: the HV side fails safe
-        self.contactor_cmd_timeout_ns = int(float(c.get("contactor_cmd_timeout_s", 1.0)) * 1e9)
+        self.contactor_cmd_timeout_ns = int(c.contactor_cmd_timeout_s * 1e9)
         self.contactor_cmd_t_ns: int | None = None
         self.contactor_cmd_lost = False
         self.last_soc_t: int | None = None
@@ -79,25 +123,13 @@ class PowerNode(Node):
         self.subscribe("NAV_POSE", self._on_pose)
         self.subscribe("MC_STATUS", self._on_mc)
         self.context = {"rpm": 0.0, "velocity_mps": 0.0, "accel_mps2": 0.0}
-        self.probe_devices()
-        self.health_watch = HealthWatch(self.devices)
+        self._publish_cells(self.clock.now_ns())
+        self._publish_status(self.clock.now_ns())
         super().setup()
 
-    def rate_table(self) -> list[Task]:
-        tasks = [self.device_task(m, 4) for m in self.monitors if m in self.devices]
-        for name, rate in (("bq_lv", 4), ("lm75a", 2), ("current", 100),
-                           ("hv_contactor", 50)):
-            if name in self.devices:
-                tasks.append(self.device_task(name, rate))
-        tasks += [
-            Task("bms", 4, 2000, self._bms_cycle, "logic"),
-            Task("contactor", 50, 100, self._drive_contactor, "logic"),
-            Task("send_pack", 10, 200, self._send_pack, "tx"),
-            Task("send_cells", 50, 200, self._send_cell_block, "tx"),
-            Task("send_lv", 1, 200, self._send_lv, "tx"),
-        ]
-        tasks.append(watch_task(self.health_watch))
-        return tasks
+    def device_order(self) -> tuple[str, ...]:
+        """The HV monitors (as many as the config's pack layout has), then the rest."""
+        return (*self.monitors, "bq_lv", "lm75a", "current", "hv_contactor")
 
     # receive ------------------------------------------------------------------------------
     def _on_contactor_cmd(self, sig: dict[str, Any], t_ns: int) -> None:
@@ -147,8 +179,8 @@ class PowerNode(Node):
         # a monitor that has not reported for too long leaves its cells unwatched
         for k, m in enumerate(self.monitors):
             drv = self.devices.get(m)
-            silent = t_ns - int(self.cell_t_ns[k]) > int(self.monitor_lost_s * 1e9)
-            if t_ns > int(self.monitor_lost_s * 1e9) and (drv is None or silent):
+            silent = t_ns - int(self.cell_t_ns[k]) > self.monitor_lost_ns
+            if t_ns > self.monitor_lost_ns and (drv is None or silent):
                 crc = getattr(drv, "crc_errors", 0) if drv is not None else 0
                 self.fault_bits |= 1 << FAULT_BIT["LOST"]
                 self._fault("CRC" if crc else "LOST", k * self.per_monitor, t_ns,
@@ -187,6 +219,25 @@ class PowerNode(Node):
                 self.lv_initialised = True
             else:
                 self.lv_soc_filter.step(lvv, float(lv.current_a or 0.0), 0.25)
+
+    def _bms_and_publish(self, t_ns: int) -> None:
+        self._bms_cycle(t_ns)
+        self._publish_cells(t_ns)
+
+    # observers (firmware.runtime.topic_types) ---------------------------------------------
+    def _publish_cells(self, t_ns: int) -> None:
+        """``power.cells`` and ``power.soc`` after a BMS cycle (copies: the arrays change
+        in place)."""
+        self.topics.publish("power.cells", CellState(
+            self.cell_v.copy(), self.cell_temps.copy(), np.array(self.balancing, dtype=bool),
+            float(self.current_a)), t_ns)
+        self.topics.publish("power.soc", SocState(
+            np.array(self.soc_filter.soc, dtype=float), self.soc_initialised), t_ns)
+
+    def _publish_status(self, t_ns: int) -> None:
+        """``power.status`` at the end of every tick."""
+        self.topics.publish("power.status", PowerStatus(bool(self.contactor_cmd),
+                                                        int(self.fault_bits)), t_ns)
 
     def _step_soc(self, v: np.ndarray, t_ns: int) -> None:
         """SOC: start from the rest voltages, then the dual EKF every cycle (a skipped cycle
@@ -252,6 +303,9 @@ class PowerNode(Node):
         self.icc_last_ns = t_ns
         self.icc_due_ns = t_ns + int(self.icc.sample_period_s * 1e9) - 1_000_000
         res = self.icc.update(v, self.current_a, dt)
+        self.topics.append("power.icc", IccUpdate(
+            self.clock.now_ns(), np.array(res.icc, dtype=float),
+            np.array(res.pair_gate_open, dtype=bool), float(res.threshold)), t_ns)
         finite = res.icc[np.isfinite(res.icc)]
         if finite.size:
             self.icc_min = float(finite.min())
@@ -288,33 +342,33 @@ class PowerNode(Node):
         valid = not np.isnan(v).any()
         soc = float(np.mean(self.soc_filter.soc)) * 100.0 if self.soc_initialised else 0.0
         self.send("BMS_PACK", {
-            "hv_pack_v": round(min(float(np.nansum(v)), 655.35), 2) if valid else 0.0,
-            "hv_current_a": round(min(max(self.current_a, -3276.8), 3276.7), 1),
-            "soc_pct": min(max(round(soc * 2) / 2, 0.0), 127.5),
+            "hv_pack_v": float(np.nansum(v)) if valid else 0.0,
+            "hv_current_a": self.current_a, "soc_pct": soc,
             "hv_contactor_closed": int(self._contactor_closed()), "lv_contactor_closed": 1,
-            "current_health": self.device_health("current"), "counter": self._count("pack")})
+            # polled at 100 Hz: a sample older than 50 ms is stale
+            "current_health": self.sensor_code("current", self._fresh("current", t_ns)),
+            "counter": self._count("pack")})
         if valid:
             self.send("BMS_CELL_STATS", {
-                "min_cell_mv": int(round(v.min() * 1000)),
-                "max_cell_mv": int(round(v.max() * 1000)),
+                "min_cell_mv": float(v.min()) * 1000, "max_cell_mv": float(v.max()) * 1000,
                 "min_cell_idx": int(np.argmin(v)), "max_cell_idx": int(np.argmax(v)),
                 "balancing_count": int(self.balancing.sum()), "counter": self._count("stats")})
         board = self.topics.get("lm75a")
         temps = self.cell_temps
         self.send("BMS_TEMP", {
-            "max_cell_temp_c": round(float(np.nanmax(temps)), 1) if not np.isnan(temps).all()
-            else 0.0,
-            "board_temp_c": round(board.temperature_c, 1) if board is not None else 0.0,
+            "max_cell_temp_c": float(np.nanmax(temps)) if not np.isnan(temps).all() else 0.0,
+            "board_temp_c": board.temperature_c if board is not None else 0.0,
             "max_temp_cell_idx": int(np.nanargmax(temps)) // 3 * self.per_monitor
             if not np.isnan(temps).all() else 0,
-            "lm75_health": self.device_health("lm75a"), "counter": self._count("temp")})
+            # a reading every 500 ms: one older than two of them is stale
+            "lm75_health": self.sensor_code("lm75a", self._fresh("lm75a", t_ns, 1_000_000_000)),
+            "counter": self._count("temp")})
         ok_mask = 0
         for k, m in enumerate(self.monitors):
             if self.device_health(m) == 0:
                 ok_mask |= 1 << k
         self.send("BMS_STATUS", {
-            "fault_bits": self.fault_bits & 0xFFFF,
-            "icc_min": round(min(max(self.icc_min, -3.2768), 3.2767), 4),
+            "fault_bits": self.fault_bits, "icc_min": self.icc_min,
             "flagged_cell": self.flagged_cell, "monitor_ok_mask": ok_mask,
             "counter": self._count("status")})
 
@@ -324,8 +378,8 @@ class PowerNode(Node):
         k = self._cell_block
         self._cell_block = (k + 1) % blocks
 
-        def mv(i: int) -> int:
-            return 0 if i >= self.hv_cells or np.isnan(v[i]) else int(round(v[i] * 1000))
+        def mv(i: int) -> float:
+            return 0 if i >= self.hv_cells or np.isnan(v[i]) else float(v[i]) * 1000
 
         self.send("BMS_CELL_V", {"block": k, "cell_a_mv": mv(3 * k), "cell_b_mv": mv(3 * k + 1),
                                  "cell_c_mv": mv(3 * k + 2), "counter": self._count("cellv")})
@@ -336,11 +390,10 @@ class PowerNode(Node):
             return
         cells = np.asarray(lv.cell_v)
         self.send("BMS_LV", {
-            "lv_pack_v": round(min(float(cells.sum()), 65.535), 3),
-            "lv_soc_pct": min(max(round(float(np.mean(self.lv_soc_filter.soc)) * 200) / 2,
-                                  0.0), 127.5),
-            "lv_min_cell_mv": int(round(cells.min() * 1000)),
-            "lv_max_cell_mv": int(round(cells.max() * 1000)), "counter": self._count("lv")})
+            "lv_pack_v": float(cells.sum()),
+            "lv_soc_pct": float(np.mean(self.lv_soc_filter.soc)) * 100.0,
+            "lv_min_cell_mv": float(cells.min()) * 1000,
+            "lv_max_cell_mv": float(cells.max()) * 1000, "counter": self._count("lv")})
 
     def health_bits(self) -> int:
         bits = 0

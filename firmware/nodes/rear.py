@@ -10,43 +10,37 @@ from __future__ import annotations
 
 from typing import Any
 
-from firmware.nodes.health_watch import HealthWatch, watch_task
-from firmware.runtime.node import Node, Task
+from pydantic import Field
+
+from firmware.runtime.node import Node, NodeConfig
 
 
 class RearModule(Node):
     tick_hz = 100
     heartbeat_message = "HB_REAR"
 
+    class Config(NodeConfig):
+        #: internal pressure below which (on every live sensor) ``pressure_loss`` is raised
+        min_internal_pressure_pa: float = Field(70_000.0, ge=0.0, le=200_000.0)
+        #: consecutive alarm checks (10 Hz) below the limit before the emergency
+        alarm_samples: int = Field(3, ge=1, le=100)
+
+    cfg: Config
+    DEVICES = ("strips", "tachometer", "encoder", "bno055", "hsc", "bmp280", "sptw")
+    TASKS = (  # name, Hz, budget us, phase, method
+        ("alarms", 10, 100, "logic", "_alarms"),
+        ("send_odometry", 100, 200, "tx", "_send_odometry"),
+        ("send_strips", 100, 100, "tx", "_send_strips"),
+        ("send_imu", 100, 200, "tx", "_send_imu"),
+        ("send_pressure", 10, 200, "tx", "_send_pressure"),
+    )
+
     def setup(self) -> None:
-        c = self.config
-        self.min_internal_pa = float(c.get("min_internal_pressure_pa", 70_000.0))
-        self.alarm_samples = int(c.get("alarm_samples", 3))
+        # the limit the run's telemetry draws (alarm_limits)
+        self.min_internal_pa = self.cfg.min_internal_pressure_pa
         self._low = 0
         self.strip_events_sent = 0
-        self.probe_devices()
-        self.health_watch = HealthWatch(self.devices)
         super().setup()
-
-    def rate_table(self) -> list[Task]:
-        tasks = []
-        for name, rate in (("strips", 100), ("tachometer", 100), ("encoder", 100),
-                           ("bno055", 100), ("hsc", 50), ("bmp280", 50), ("sptw", 20)):
-            if name in self.devices:
-                tasks.append(self.device_task(name, rate))
-        tasks += [
-            Task("alarms", 10, 100, self._alarms, "logic"),
-            Task("send_odometry", 100, 200, self._send_odometry, "tx"),
-            Task("send_strips", 100, 100, self._send_strips, "tx"),
-            Task("send_imu", 100, 200, self._send_imu, "tx"),
-            Task("send_pressure", 10, 200, self._send_pressure, "tx"),
-        ]
-        tasks.append(watch_task(self.health_watch))
-        return tasks
-
-    def _health(self, name: str, fresh: Any) -> int:
-        h = self.device_health(name)
-        return max(h, 1) if fresh is None else h
 
     def _alarms(self, t_ns: int) -> None:
         readings = [getattr(self._fresh(n, t_ns, 500_000_000), "pressure_pa", None)
@@ -56,34 +50,33 @@ class RearModule(Node):
             self._low += 1
         else:
             self._low = 0
-        if self._low >= self.alarm_samples:
+        if self._low >= self.cfg.alarm_samples:
             self.raise_emergency("pressure_loss", int(min(alive) // 100), t_ns)
 
     def _send_odometry(self, t_ns: int) -> None:
         tach = self._fresh("tachometer", t_ns)
         drv = self.devices.get("tachometer")
+        last = self.topics.get("tachometer")
         if tach is None and drv is not None and drv.health.code == 0 and \
-                drv.latest is not None and drv.latest.omega_radps == 0.0 and \
-                getattr(drv, "pulses", None) == drv.latest.pulses:
+                last is not None and last.omega_radps == 0.0 and \
+                getattr(drv, "pulses", None) == last.pulses:
             # the wheel stands still: no pulse is the measurement, and it stays valid until
             # the next pulse (the driver reports the standstill once, after its timeout);
             # from the first new pulse on, the speed is unknown until a period is measured
-            tach = drv.latest
+            # (that first pulse makes no sample: only the driver's pulse count shows it)
+            tach = last
         enc = self._fresh("encoder", t_ns)
         omega = getattr(tach, "omega_radps", 0.0) if tach is not None else 0.0
         counts = getattr(enc, "total_counts", 0) if enc is not None else 0
-        tach_health = self._health("tachometer", tach)
-        if tach is not None and getattr(tach, "bound", False) and omega > 0.0 and \
-                tach_health == 0:
-            # no pulse since the last poll: the driver's value is an upper bound on a falling
-            # speed, not a measurement; say so instead of handing the estimator a number
-            # (a standstill after the timeout is a measurement: 0)
-            tach_health = 1
+        # no pulse since the last poll: the driver's value is an upper bound on a falling
+        # speed, not a measurement; say so (stale) instead of handing the estimator a number
+        # (a standstill after the timeout is a measurement: 0)
+        measured = None if tach is not None and getattr(tach, "bound", False) and \
+            omega > 0.0 else tach
         self.send("REAR_ODOMETRY", {
-            "wheel_omega_radps": min(max(round(omega, 2), 0.0), 655.35),
-            "encoder_counts": int(max(min(counts, 2**31 - 1), -(2**31))),
-            "tach_health": tach_health,
-            "encoder_health": self._health("encoder", enc),
+            "wheel_omega_radps": omega, "encoder_counts": counts,
+            "tach_health": self.sensor_code("tachometer", measured),
+            "encoder_health": self.sensor_code("encoder", enc),
             "counter": self._count("odo")})
 
     def _send_strips(self, t_ns: int) -> None:
@@ -98,41 +91,34 @@ class RearModule(Node):
             self.send("REAR_STRIP", {
                 "strip_count": int(ev.count) & 0xFFFF,
                 "t_us": (int(ev.t_ns) // 1000) & 0xFFFFFFFF,
-                "sensors": min(int(getattr(ev, "sensors", 2)), 3),
-                "health": self.device_health("strips"),
+                "sensors": getattr(ev, "sensors", 2),
+                "health": self.sensor_code("strips", ev),
                 "counter": self._count("strip")})
 
     def _send_imu(self, t_ns: int) -> None:
         s = self._fresh("bno055", t_ns)
-        health = self._health("bno055", s)
-        if s is not None and s.suspect:
-            health = max(health, 2)
         la = s.linear_accel_mps2 if s is not None else (0.0, 0.0, 0.0)
         q = s.quaternion if s is not None else (1.0, 0.0, 0.0, 0.0)
-
-        def c(v: float) -> float:
-            return min(max(round(v, 2), -327.68), 327.67)
-
-        self.send("REAR_IMU", {"lin_accel_x_mps2": c(la[0]), "lin_accel_y_mps2": c(la[1]),
-                               "lin_accel_z_mps2": c(la[2]),
+        self.send("REAR_IMU", {"lin_accel_x_mps2": la[0], "lin_accel_y_mps2": la[1],
+                               "lin_accel_z_mps2": la[2],
                                "calib_sys": int(s.calib[0]) if s is not None else 0,
-                               "health": health, "counter": self._count("imu")})
-        qs = [min(max(round(v * 16384) / 16384, -2.0), 1.99993896484375) for v in q]
-        self.send("REAR_IMU_QUAT", {"qw": qs[0], "qx": qs[1], "qy": qs[2], "qz": qs[3]})
+                               "health": self.sensor_code("bno055", s),
+                               "counter": self._count("imu")})
+        self.send("REAR_IMU_QUAT", {"qw": q[0], "qx": q[1], "qy": q[2], "qz": q[3]})
 
     def _send_pressure(self, t_ns: int) -> None:
         hsc = self._fresh("hsc", t_ns, 500_000_000)
         bmp = self._fresh("bmp280", t_ns, 500_000_000)
         sptw = self._fresh("sptw", t_ns, 500_000_000)
 
-        def pa(s: Any, hi: int) -> int:
-            return 0 if s is None else int(min(max(round(s.pressure_pa), 0), hi))
+        def pa(s: Any) -> float:
+            return 0 if s is None else s.pressure_pa
 
         self.send("REAR_PRESSURE", {
-            "tube_pressure_pa": pa(hsc, 262143), "internal_bmp_pa": pa(bmp, 131071),
-            "internal_sptw_pa": pa(sptw, 262143),
-            "hsc_health": self._health("hsc", hsc), "bmp_health": self._health("bmp280", bmp),
-            "sptw_health": self._health("sptw", sptw), "counter": self._count("p", 32)})
+            "tube_pressure_pa": pa(hsc), "internal_bmp_pa": pa(bmp), "internal_sptw_pa": pa(sptw),
+            "hsc_health": self.sensor_code("hsc", hsc),
+            "bmp_health": self.sensor_code("bmp280", bmp),
+            "sptw_health": self.sensor_code("sptw", sptw), "counter": self._count("p", 32)})
 
     def summary(self) -> dict[str, Any]:
         return {"health_events": self.health_watch.summary()}

@@ -11,9 +11,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from firmware.nodes.health_watch import HealthWatch, SequenceWatch, watch_task
+from pydantic import Field
+
+from firmware.runtime.health_watch import SequenceWatch
 from firmware.runtime.heartbeat import HeartbeatMonitor
-from firmware.runtime.node import Node, Task
+from firmware.runtime.node import Node, NodeConfig
+from firmware.runtime.topic_types import EmergencyInfo, VehicleState
 from firmware.vehicle.ebp import EbpConfig, EmergencyBrakingProtocol, Phase
 from firmware.vehicle.profile import RunPlan
 from firmware.vehicle.state_machine import MOVING, PodState, StateMachine
@@ -28,24 +31,45 @@ class VehicleController(Node):
     tick_hz = 100
     heartbeat_message = "HB_VEHICLE"
 
+    class Config(NodeConfig):
+        """The planned profile and pod constants (the run plan states them for a run), the
+        speed loop and the supervision timing."""
+
+        accel_mps2: float = Field(4.0, gt=0.0, le=30.0)
+        top_speed_mps: float = Field(25.0, gt=0.0, le=200.0)
+        brake_decel_mps2: float = Field(8.0, gt=0.0, le=30.0)
+        stop_target_m: float = Field(1150.0, gt=0.0, le=100_000.0)
+        mass_kg: float = Field(250.0, gt=0.0, le=100_000.0)
+        #: effective radius of the thrust: torque = force * r
+        thrust_radius_m: float = Field(0.1, gt=0.0, le=2.0)
+        speed_kp_n_per_mps: float = Field(800.0, ge=0.0)
+        #: time from start to SAFE
+        boot_s: float = Field(0.5, ge=0.0, le=60.0)
+        heartbeat_timeout_s: float = Field(0.2, gt=0.0, le=10.0)
+        #: how long the brakes have to confirm before the secondary path is applied
+        brake_confirm_s: float = Field(0.3, gt=0.0, le=10.0)
+
+    cfg: Config
+    DEVICES = ("brake_valves",)
+    TASKS = (  # name, Hz, budget us, phase, method
+        ("supervise", 100, 300, "logic", "_supervise"),
+        ("control", 100, 300, "logic", "_control"),
+        ("mc_poll", 100, 100, "tx", "_send_mc"),
+        ("brake_cmd", 50, 100, "tx", "_send_brake_cmd"),
+        ("contactor_cmd", 10, 100, "tx", "_send_contactor_cmd"),
+        ("state", 10, 100, "tx", "_send_state"),
+        ("observe", 100, 50, "tx", "_publish_state"),
+    )
+
     def setup(self) -> None:
-        c = self.config
-        self.plan = RunPlan(
-            accel_mps2=float(c.get("accel_mps2", 4.0)),
-            top_speed_mps=float(c.get("top_speed_mps", 25.0)),
-            brake_decel_mps2=float(c.get("brake_decel_mps2", 8.0)),
-            stop_target_m=float(c.get("stop_target_m", 1150.0)),
-        )
-        self.mass_kg = float(c.get("mass_kg", 250.0))
-        self.thrust_radius_m = float(c.get("thrust_radius_m", 0.1))  # torque = F * r
-        self.speed_kp = float(c.get("speed_kp_n_per_mps", 800.0))
-        self.boot_s = float(c.get("boot_s", 0.5))
+        c = self.cfg
+        self.plan = RunPlan(accel_mps2=c.accel_mps2, top_speed_mps=c.top_speed_mps,
+                            brake_decel_mps2=c.brake_decel_mps2, stop_target_m=c.stop_target_m)
         self.sm = StateMachine()
-        self.hb = HeartbeatMonitor(PEERS, timeout_ns=int(float(c.get("heartbeat_timeout_s", 0.2))
-                                                         * 1e9),
+        self.hb = HeartbeatMonitor(PEERS, timeout_ns=int(c.heartbeat_timeout_s * 1e9),
                                    start_ns=self.clock.now_ns())
         self.ebp = EmergencyBrakingProtocol(self, EbpConfig(
-            confirm_deadline_ns=int(float(c.get("brake_confirm_s", 0.3)) * 1e9)))
+            confirm_deadline_ns=int(c.brake_confirm_s * 1e9)))
         self.pose: dict[str, Any] | None = None
         self.pose_t: int | None = None
         self.pads: list[float | None] = [None] * 4
@@ -72,27 +96,25 @@ class VehicleController(Node):
         self.subscribe("BMS_PACK", self._on_bms_pack)
         self.subscribe("BASE_CMD", self._on_base_cmd)
         self.subscribe("FRONT_ENV", self._on_front_env)
-        self.probe_devices()
-        self.health_watch = HealthWatch(self.devices)
         #: rolling counters of the frames the supervision relies on (the heartbeats, the
         #: pose, the pads, the motor controller): a jump is a frame that never arrived
         self.sequence_watch = SequenceWatch()
+        self._transitions: tuple[tuple[int, int, int, str], ...] = ()
+        self._publish_state(self.clock.now_ns())
         super().setup()
 
-    def rate_table(self) -> list[Task]:
-        tasks = []
-        if "brake_valves" in self.devices:
-            tasks.append(self.device_task("brake_valves", 100))
-        tasks += [
-            Task("supervise", 100, 300, self._supervise, "logic"),
-            Task("control", 100, 300, self._control, "logic"),
-            Task("mc_poll", 100, 100, self._send_mc, "tx"),
-            Task("brake_cmd", 50, 100, self._send_brake_cmd, "tx"),
-            Task("contactor_cmd", 10, 100, self._send_contactor_cmd, "tx"),
-            Task("state", 10, 100, self._send_state, "tx"),
-        ]
-        tasks.append(watch_task(self.health_watch))
-        return tasks
+    def _publish_state(self, t_ns: int) -> None:
+        """``vehicle.state`` at the end of every tick (firmware.runtime.topic_types)."""
+        h = self.sm.history
+        if len(h) != len(self._transitions):
+            self._transitions = tuple((t, int(a), int(b), why) for t, a, b, why in h)
+        r = self.ebp.record
+        self.topics.publish("vehicle.state", VehicleState(
+            int(self.sm.state), self.sm.name, int(self.brake_cmd), int(self.brake_path),
+            bool(self.contactors_close), bool(self.motor_enabled), float(self.torque_cmd_nm),
+            None if r is None else EmergencyInfo(r.reason, r.sender, r.t_trigger_ns,
+                                                 r.t_brake_cmd_ns),
+            self._transitions), t_ns)
 
     @property
     def state_value(self) -> int:
@@ -173,7 +195,7 @@ class VehicleController(Node):
             return float(self.pose["velocity_mps"])
         if self.mc_status is not None and self.mc_status_t is not None and \
                 now - self.mc_status_t <= 100_000_000:
-            return float(self.mc_status["rpm"]) * 2 * math.pi * self.thrust_radius_m / 60.0
+            return float(self.mc_status["rpm"]) * 2 * math.pi * self.cfg.thrust_radius_m / 60.0
         return None if self.pose is None else float(self.pose["velocity_mps"])
 
     def _pose_fresh(self, now: int) -> bool:
@@ -210,7 +232,7 @@ class VehicleController(Node):
 
     # logic --------------------------------------------------------------------------------
     def _supervise(self, t_ns: int) -> None:
-        if self.sm.state is S.BOOT and t_ns - self.hb.start_ns >= int(self.boot_s * 1e9):
+        if self.sm.state is S.BOOT and t_ns - self.hb.start_ns >= int(self.cfg.boot_s * 1e9):
             self.sm.go(S.SAFE, t_ns, "boot complete")
         for peer in self.hb.check(t_ns):
             reason = "motor_controller_lost" if peer == "mc" else "heartbeat_lost"
@@ -246,9 +268,10 @@ class VehicleController(Node):
         st = self.sm.state
         if st is S.ACCELERATING:
             v_plan = self.plan.planned_speed(t_s + 0.01)
-            force = self.mass_kg * self.plan.accel_mps2 + self.speed_kp * (v_plan - v)
+            c = self.cfg
+            force = c.mass_kg * self.plan.accel_mps2 + c.speed_kp_n_per_mps * (v_plan - v)
             self.motor_enabled = True
-            self.torque_cmd_nm = max(0.0, min(force * self.thrust_radius_m, 3000.0))
+            self.torque_cmd_nm = max(0.0, min(force * self.cfg.thrust_radius_m, 3000.0))
         else:
             self.motor_enabled = False
             self.torque_cmd_nm = 0.0
@@ -265,7 +288,7 @@ class VehicleController(Node):
     def _send_mc(self, t_ns: int) -> None:
         self.send("VC_MOTOR_CMD", {
             "mode": 1 if self.motor_enabled else 0,
-            "torque_cmd_nm": round(self.torque_cmd_nm, 1) if self.motor_enabled else 0.0,
+            "torque_cmd_nm": self.torque_cmd_nm if self.motor_enabled else 0.0,
             "speed_cmd_mps": 0.0, "enable": 1 if self.motor_enabled else 0,
             "counter": self._count("VC_MOTOR_CMD")})
         self.send("VC_MC_POLL", {"request": 1, "counter": self._count("VC_MC_POLL")})
@@ -285,9 +308,9 @@ class VehicleController(Node):
             "emergency": int(self.ebp.active),
             "reason": self.dict.code("VC_STATE", "reason", r.reason) if r and r.reason in
             self.dict.choices("VC_STATE", "reason").values() else 0,
-            "planned_speed_mps": 0.0 if self.launch_t is None else round(
-                self.plan.planned_speed((t_ns - self.launch_t) * 1e-9), 2),
-            "stop_target_m": round(self.plan.stop_target_m, 1),
+            "planned_speed_mps": 0.0 if self.launch_t is None else
+            self.plan.planned_speed((t_ns - self.launch_t) * 1e-9),
+            "stop_target_m": self.plan.stop_target_m,
             "counter": self._count("VC_STATE")})
 
     def _send_heartbeat(self, t_ns: int) -> None:

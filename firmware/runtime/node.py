@@ -1,8 +1,10 @@
 """Node base class: a rate table of tasks, a topic blackboard, CAN in and out.
 
 Each tick runs in a fixed order: drain CAN receive, poll due drivers, run node logic, send
-queued CAN frames. Tasks are declared in a rate table (name, rate, budget, phase); the
-scheduler decides which are due.
+queued CAN frames. A node declares its devices in poll order (``DEVICES``; each polled at the
+``poll_hz`` its board file states) and its own tasks in a class-level table (``TASKS``: name,
+rate, budget, phase, method); the scheduler decides which are due. Its configuration is a
+typed ``Config`` (pydantic), validated once from ``[node.<n>.params]`` plus the run plan.
 """
 
 from __future__ import annotations
@@ -11,11 +13,13 @@ import logging
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import can
+from pydantic import BaseModel, ConfigDict
 
-from bus.dictionary import MessageDictionary, RxCounters
+from bus.dictionary import MessageDictionary, RxCounters, SignalValueError
+from firmware.runtime.health_watch import HealthWatch
 from firmware.runtime.stats import NodeStats
 from firmware.runtime.topics import Topics
 from hal.clock import Clock
@@ -30,6 +34,24 @@ class Task:
     budget_us: float
     fn: Callable[[int], None]
     phase: str = "logic"
+
+
+#: one row of a node's ``TASKS`` table: (name, rate Hz, budget us, phase, method name)
+TaskSpec = tuple[str, float, float, str, str]
+
+
+def watch_task(watch: HealthWatch, rate_hz: float = 100.0) -> Task:
+    """The node task that samples ``watch`` (logic phase: after this tick's polls)."""
+    return Task("health_watch", rate_hz, 50, watch.update, "logic")
+
+
+class NodeConfig(BaseModel):
+    """A node's configuration: ``[node.<n>.params]`` of its board file with the run plan over
+    it. Strict: an unknown key, a value of the wrong type or out of its range is a pydantic
+    ``ValidationError`` (the board loader reports it in one line). A node without settings
+    keeps this empty model."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
 
 @dataclass
@@ -53,6 +75,13 @@ class Node:
     name = "node"
     tick_hz = 100
     heartbeat_message = ""
+    #: the node's typed configuration (subclasses declare their own ``Config``)
+    Config: ClassVar[type[NodeConfig]] = NodeConfig
+    #: devices the node polls, in poll order (part of the deterministic tick order); one the
+    #: board does not fit is left out
+    DEVICES: ClassVar[tuple[str, ...]] = ()
+    #: the node's own tasks (see ``TaskSpec``)
+    TASKS: ClassVar[tuple[TaskSpec, ...]] = ()
 
     def __init__(self, ctx: NodeContext) -> None:
         self.ctx = ctx
@@ -62,6 +91,7 @@ class Node:
         self.dict = ctx.dictionary
         self.devices = ctx.devices
         self.config = ctx.config
+        self.cfg: NodeConfig = self.Config.model_validate(self.config)
         self.log = ctx.log or logging.getLogger(f"pod.{ctx.name}")
         self.topics = Topics()
         self.rx = RxCounters()
@@ -70,6 +100,9 @@ class Node:
         self.tx_frames = 0
         #: values ``send`` had to saturate to a signal's DBC range, per "MESSAGE.signal"
         self.tx_saturations: Counter[str] = Counter()
+        #: frames ``send`` dropped for a value no frame can carry (NaN, not a number), per
+        #: "MESSAGE.signal"; each is counted in ``tx_errors`` too
+        self.tx_invalid: Counter[str] = Counter()
         self.state = 0
         self._outbox: list[can.Message] = []
         self._handlers: dict[str, Callable[[dict[str, Any], int], None]] = {}
@@ -88,8 +121,12 @@ class Node:
 
     # setup --------------------------------------------------------------------------------
     def setup(self) -> None:
-        """Probe devices and build the rate table. Subclasses extend ``rate_table``."""
-        self.tasks = sorted(self.rate_table(), key=lambda t: PHASES.index(t.phase))
+        """Probe the devices, start the health watch and build the rate table (a subclass
+        sets up its own state, then calls this)."""
+        self.probe_devices()
+        self.health_watch = HealthWatch(self.devices)
+        tasks = [*self.rate_table(), watch_task(self.health_watch)]
+        self.tasks = sorted(tasks, key=lambda t: PHASES.index(t.phase))
         if self.heartbeat_message:
             self.tasks.append(Task("heartbeat", 10, 200, self._send_heartbeat, "tx"))
         if self.emergency_message in self.dict.by_name:
@@ -103,8 +140,16 @@ class Node:
             self.bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False}
                                   for i in sorted(self._wanted)])
 
+    def device_order(self) -> tuple[str, ...]:
+        """The devices to poll, in order (``DEVICES`` unless the list depends on the config)."""
+        return self.DEVICES
+
     def rate_table(self) -> list[Task]:
-        return []
+        """A poll task per fitted device, then the ``TASKS`` table."""
+        tasks = [self.device_task(n) for n in self.device_order() if n in self.devices]
+        tasks += [Task(name, rate_hz, budget_us, getattr(self, method), phase)
+                  for name, rate_hz, budget_us, phase, method in self.TASKS]
+        return tasks
 
     # faults -------------------------------------------------------------------------------
     @property
@@ -129,7 +174,7 @@ class Node:
         self._emcy_counter = (self._emcy_counter + 1) & 0xFF
         self.send(self.emergency_message, {
             "reason": self.dict.code(self.emergency_message, "reason", reason),
-            "detail": max(0, min(detail, 0xFFFF)), "counter": self._emcy_counter})
+            "detail": detail, "counter": self._emcy_counter})  # detail saturates in encode
 
     def _repeat_emergencies(self, t_ns: int) -> None:
         for reason, detail in self._active_emergencies.items():
@@ -154,14 +199,16 @@ class Node:
                              drv.health.last_error)
         return ok
 
-    def device_task(self, dev_name: str, rate_hz: float, budget_us: float = 500) -> Task:
-        """Poll one driver at ``rate_hz``; publish each new sample as topic ``dev_name``;
-        run the driver's periodic config re-check when it is due."""
+    def device_task(self, dev_name: str, rate_hz: float | None = None,
+                    budget_us: float = 500) -> Task:
+        """Poll one driver at its board-file rate (``poll_hz``; ``rate_hz`` only where no board
+        file states one, as in unit tests); publish each new sample as topic ``dev_name``; run
+        the driver's periodic config re-check when it is due."""
         drv = self.devices[dev_name]
+        rate_hz = self.ctx.device_rates.get(dev_name, rate_hz)
+        if rate_hz is None:
+            raise KeyError(f"{self.name}: device {dev_name} has no poll rate (poll_hz)")
         topics = self.topics
-        # ``Driver.recheck_due`` (drivers/base.py) inline, unless a driver brings its own
-        own_recheck = getattr(getattr(type(drv), "recheck_due", None), "__qualname__",
-                              None) != "Driver.recheck_due"
 
         def run(t_ns: int) -> None:
             if not drv.probed:
@@ -169,13 +216,8 @@ class Node:
                     return  # still booting: nothing is expected of it yet
                 self._probe_one(dev_name, drv, t_ns)
                 return
-            if own_recheck:
-                if drv.recheck_due(t_ns):
-                    drv.check_config(t_ns)
-            else:
-                last = drv._last_recheck_ns
-                if last is None or t_ns - last >= drv.recheck_period_ns:
-                    drv.check_config(t_ns)
+            if drv.recheck_due(t_ns):
+                drv.check_config(t_ns)
             sample = drv.poll(t_ns)
             if sample is not None:
                 topics.publish(dev_name, sample, t_ns)
@@ -194,9 +236,30 @@ class Node:
         return self.topics.get(topic) if age is not None and age <= max_age_ns else None
 
     def device_health(self, dev_name: str) -> int:
-        """2-bit health code of a device for CAN frames (3 = missing or not fitted)."""
+        """The driver's own 2-bit health code of a device (3 = missing or not fitted), without
+        regard to its samples: what the heartbeat's health bits and the health watch use."""
         drv = self.devices.get(dev_name)
         return 3 if drv is None else drv.health.code
+
+    def sensor_code(self, dev_name: str, sample: Any) -> int:
+        """The 2-bit health field of a device in a CAN frame, one rule for every frame:
+
+        * 0 ok: a fresh sample, and the driver reports nothing wrong;
+        * 1 stale: no fresh sample (``sample`` is None: none within the frame's freshness
+          window, or it carries no measurement), or the driver's last reads failed;
+        * 2 suspect: the driver found the device stuck, or the sample says ``suspect``;
+        * 3 missing: not fitted on this board, or lost and not found again.
+
+        The worst that applies is sent. ``sample`` is the one the frame reports, or None."""
+        drv = self.devices.get(dev_name)
+        if drv is None:
+            return 3
+        code: int = drv.health.code
+        if sample is None:
+            return code if code > 1 else 1
+        if code < 2 and getattr(sample, "suspect", False):
+            return 2
+        return code
 
     def subscribe(self, message: str, fn: Callable[[dict[str, Any], int], None]) -> None:
         if message not in self.dict.by_name:
@@ -204,10 +267,25 @@ class Node:
         self._handlers[message] = fn
         self._wanted = frozenset(self.dict.by_name[m].frame_id for m in self._handlers)
 
+    @property
+    def subscriptions(self) -> frozenset[str]:
+        """The names of the messages this node subscribed to."""
+        return frozenset(self._handlers)
+
     # CAN ----------------------------------------------------------------------------------
     def send(self, message: str, signals: dict[str, Any]) -> None:
-        """Queue a frame for the end of this tick (strict encode: a bad value is a bug)."""
-        self._outbox.append(self.dict.encode(message, signals))
+        """Queue a frame for the end of this tick. A value outside its DBC range goes out
+        as the limit (counted in ``tx_saturations``); a frame with NaN or a non-number is
+        dropped, counted in ``tx_invalid`` and ``tx_errors`` and logged once per signal. A
+        missing or unknown signal still raises: that is a bug in the node."""
+        try:
+            self._outbox.append(self.dict.encode(message, signals, self.tx_saturations))
+        except SignalValueError as exc:
+            key = f"{exc.message}.{exc.signal}"
+            self.tx_invalid[key] += 1
+            self.tx_errors += 1
+            if self.tx_invalid[key] == 1:
+                self.log.warning("%s: frame dropped: %s", self.name, exc)
 
     def drain_rx(self, t_ns: int) -> None:
         if self.bus is None:
