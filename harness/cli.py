@@ -2,7 +2,8 @@
 
 ``hil-run sweep ...`` runs one scenario over many seeds in parallel processes
 (``harness.sweep``); ``hil-run decode LOG`` exports a CAN log's DBC signals to CSV
-(``harness.decode``); every other command line is the single run.
+(``harness.decode``); ``hil-run check --board FILE`` validates board files without
+hardware (``harness.check``); every other command line is the single run.
 
 The only firmware module that may reach a backend, and only through the board loader.
 Bad input (a flag, a scenario or board file) gets one clear line and exit status 2, and
@@ -40,7 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hil-run", description="Run the hyperloop pod runtime.",
                 formatter_class=argparse.RawDescriptionHelpFormatter,
                 epilog="Monte Carlo over seeds: hil-run sweep --help; CAN log to CSV: "
-                       "hil-run decode --help\n\n" + EXIT_CODES)
+                       "hil-run decode --help; board files without hardware: hil-run check "
+                       "--help\n\n" + EXIT_CODES)
     p.add_argument("--backend", choices=("sim", "linux"), default="sim",
                    help="sim: the whole pod in the lockstep simulation (default); linux: "
                         "one board's node(s) on its devices")
@@ -53,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the expectations as JUnit XML (one test case each)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to wall time")
     p.add_argument("--board", help="board file (linux backend)")
+    p.add_argument("--boards", metavar="DIR",
+                   help="sim backend: the pod's board files from DIR (and DIR/sim/pod.toml, "
+                        "DIR/sim/<board>.toml overlays where present), not the packaged ones")
     p.add_argument("--blackbox", metavar="DIR",
                    help="linux backend: CAN frames and fault events are kept here (default "
                         "/var/lib/pod/blackbox/<board>; 'none': off)")
@@ -110,13 +115,18 @@ def main(argv: list[str] | None = None) -> int:
         from harness.decode import main as decode_main
 
         return decode_main(argv[1:])
+    if argv and argv[0] == "check":
+        from harness.check import main as check_main
+
+        return check_main(argv[1:])
     sweep = bool(argv) and argv[0] == "sweep"
     args = build_sweep_parser().parse_args(argv[1:]) if sweep else build_parser().parse_args(argv)
     # a sweep's runs are many: their warnings (each emergency) only with -v
     quiet_level = logging.ERROR if sweep else logging.WARNING
     logging.basicConfig(level=logging.DEBUG if args.verbose else quiet_level,
                         format="%(levelname)s %(name)s: %(message)s")
-    from harness.run import InputError, InternalError, run_from_args
+    from harness.run import run_from_args
+    from harness.types import InputError, InternalError
 
     try:
         if sweep:

@@ -20,18 +20,29 @@ import logging
 import multiprocessing as mp
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+from firmware.runtime.topic_types import TOPICS
+from firmware.runtime.topics import TopicFeed, Topics
 from hal.errors import HalError
+from harness.faults import NODE_SETTABLE, FaultInjector
 from harness.scenario import Scenario
-from harness.summary import build_summary, evaluate_expectations, failed_lines, node_report
+from harness.summary import (
+    HybridSummary,
+    build_summary,
+    evaluate_expectations,
+    failed_lines,
+    mark_run_end,
+    node_report,
+)
+from harness.telemetry import POSE_PERIOD_NS, estimation_errors, pose_columns
+from harness.types import InputError, RunResult
 
 log = logging.getLogger("hil-run.hybrid")
 
 #: faults that act on a simulated CAN controller, which hybrid mode does not have
 SIM_CAN_FAULTS = frozenset({"can_bus_off", "can_babbler", "can_frame_loss"})
-#: what the host may set on a node through its tick message (the node-level faults)
-NODE_SETTABLE = frozenset({"heartbeat_enabled", "hung"})
 
 
 class HybridError(Exception):
@@ -55,6 +66,9 @@ def node_process_main(spec: Any, conn: Any, can_spec: str, log_level: int) -> No
     except Exception as exc:  # noqa: BLE001 - reported to the host as one line
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
+    node.topics.check = True
+    # what the host's telemetry reads: the declared topics, as they changed in each tick
+    feed = TopicFeed(node.topics, TOPICS)
     sched = None
     try:
         while True:
@@ -70,7 +84,7 @@ def node_process_main(spec: Any, conn: Any, can_spec: str, log_level: int) -> No
                         setattr(node, attr, value)
                 assert sched is not None
                 sched.run_until(msg[1] + 1)  # exactly the tick due at msg[1]
-                conn.send(("done", _pose(node)))
+                conn.send(("done", feed.take()))
             elif msg[0] == "finish":
                 conn.send(("report", node_report(node)))
                 return
@@ -79,19 +93,6 @@ def node_process_main(spec: Any, conn: Any, can_spec: str, log_level: int) -> No
     finally:
         if node.bus is not None:
             node.bus.shutdown()
-
-
-def _pose(node: Any) -> tuple[float, ...] | int | None:
-    """What the host's telemetry samples from this node after each tick."""
-    est = getattr(node, "estimate", None)
-    pap = getattr(node, "paper_estimate", None)
-    if est is not None or pap is not None:
-        nan = float("nan")
-        return (est.position_m if est else nan, est.velocity_mps if est else nan,
-                est.accel_mps2 if est else nan, pap.position_m if pap else nan,
-                pap.velocity_mps if pap else nan, pap.accel_mps2 if pap else nan)
-    sm = getattr(node, "sm", None)
-    return int(sm.state) if sm is not None else None
 
 
 # --------------------------------------------------------------------------- host side
@@ -109,33 +110,12 @@ class NodeProcess:
     io_calls: int = 0
 
 
-class NodeHandle:
-    """What the fault injector sets on a node; delivered with the node's next tick."""
-
-    def __init__(self, np_: NodeProcess) -> None:
-        self._np = np_
-
-    @property
-    def name(self) -> str:
-        return self._np.name
-
-    def __setattr__(self, attr: str, value: Any) -> None:
-        if attr == "_np":
-            object.__setattr__(self, attr, value)
-            return
-        if attr not in NODE_SETTABLE:
-            raise AttributeError(f"hybrid node {self._np.name}: cannot set {attr}")
-        if self._np.pending is None:
-            self._np.pending = []
-        self._np.pending.append((attr, value))
-
-
 class HybridRun:
     """One scenario with the nodes in their own processes on a real CAN bus."""
 
     def __init__(self, scenario: Scenario, can_spec: str, node_params: dict[str, Any],
                  world_config: dict[str, Any], reply_timeout_s: float = 300.0,
-                 should_stop: Any = None) -> None:
+                 should_stop: Any = None, board_dir: Path | None = None) -> None:
         #: polled after every lockstep tick (SIGINT/SIGTERM): true ends the run there
         self.should_stop = should_stop
         self.t_stop_ns: int | None = None
@@ -144,10 +124,11 @@ class HybridRun:
         self.node_params = node_params
         self.world_config = world_config
         self.reply_timeout_s = reply_timeout_s
+        #: the board files (``hil-run --boards DIR``); None: the packaged ones
+        self.board_dir = board_dir
 
     def run(self) -> Any:
         from boards.hybrid_build import build_hybrid_host
-        from harness.run import FaultInjector, InputError, RunResult
 
         sc = self.scenario
         refused = sorted({f.kind for f in sc.faults} & SIM_CAN_FAULTS)
@@ -155,7 +136,8 @@ class HybridRun:
             raise InputError(f"faults {', '.join(refused)} act on simulated CAN controllers; "
                              f"with --can {self.can_spec} the nodes' controllers are real")
         try:
-            host = build_hybrid_host(sc.seed, self.world_config, self.node_params)
+            host = build_hybrid_host(sc.seed, self.world_config, self.node_params,
+                                     board_dir=self.board_dir)
             gateway = host.open_gateway(self.can_spec)
         except (OSError, ValueError, HalError) as exc:
             raise InputError(f"--can {self.can_spec}: {exc}") from None
@@ -170,8 +152,14 @@ class HybridRun:
                 p.start()
                 child.close()
                 procs.append(NodeProcess(spec.node, p, parent))
-            asm = _HostView(host, [NodeHandle(n) for n in procs])
-            injector = FaultInjector(asm, sc)
+            by_name = {n.name: n for n in procs}
+
+            def set_node(name: str, flag: str, value: bool) -> None:
+                """Delivered with the node's next tick (``NODE_SETTABLE``)."""
+                np_ = by_name[name]
+                np_.pending = [*(np_.pending or []), (flag, value)]
+
+            injector = FaultInjector(host.pod, sc, list(by_name), set_node)
             injector.schedule_all()
             for n in procs:
                 reply = self._exchange(host, n, ("setup", 0))
@@ -179,7 +167,7 @@ class HybridRun:
                     why = n.crashed or (reply[1] if reply else "no reply")
                     raise HybridError(f"node {n.name} did not start: {why}")
                 n.period_ns = 1_000_000_000 // int(reply[1])
-            telemetry = PoseTelemetry(host.pod)
+            telemetry = HybridTelemetry(host.pod, [n.name for n in procs])
             t_end = int(round(sc.duration_s * 1e9))
             wall0 = time.perf_counter()
             self._lockstep(host, gateway, procs, telemetry, t_end)
@@ -195,17 +183,15 @@ class HybridRun:
                     n.proc.terminate()
             gateway.shutdown()
         summary = build_summary(sc, reports, host.pod, wall, injector.records, telemetry)
-        summary["hybrid"] = {"can": self.can_spec,
-                             "gateway_frames_to_sim": gateway.to_sim,
-                             "gateway_frames_to_real": gateway.to_real,
-                             "gateway_errors": gateway.real_errors,
-                             "device_calls": {n.name: n.io_calls for n in procs}}
-        from harness.run import mark_run_end
-
+        summary.hybrid = HybridSummary(can=self.can_spec,
+                                       gateway_frames_to_sim=gateway.to_sim,
+                                       gateway_frames_to_real=gateway.to_real,
+                                       gateway_errors=gateway.real_errors,
+                                       device_calls={n.name: n.io_calls for n in procs})
         stopped_by = getattr(self.should_stop, "by", None) if self.t_stop_ns is not None \
             else None
-        mark_run_end(summary, injector.records,
-                     t_end if self.t_stop_ns is None else self.t_stop_ns, stopped_by, wall)
+        mark_run_end(summary, t_end if self.t_stop_ns is None else self.t_stop_ns, stopped_by,
+                     wall)
         results = evaluate_expectations(sc, summary,
                                         {m.arbitration_id for m in host.pod.can.log},
                                         host.dictionary)
@@ -214,7 +200,7 @@ class HybridRun:
                          scenario=sc)
 
     def _lockstep(self, host: Any, gateway: Any, procs: list[NodeProcess],
-                  telemetry: PoseTelemetry, t_end: int) -> None:
+                  telemetry: HybridTelemetry, t_end: int) -> None:
         clock = host.pod.clock
         while True:
             live = [n for n in procs if n.crashed is None]
@@ -230,7 +216,7 @@ class HybridRun:
                 reply = self._exchange(host, n, ("tick", t, cmds))
                 n.next_ns = t + n.period_ns
                 if reply is not None and reply[0] == "done":
-                    telemetry.note(n.name, reply[1])
+                    TopicFeed.apply(telemetry.mirrors[n.name].topics, reply[1])
                 gateway.pump_real_to_sim()
             telemetry.sample(t)
             if self.should_stop is not None and self.should_stop():
@@ -271,47 +257,37 @@ class HybridRun:
                 "crashed": n.crashed or "no report", "detail": {}, "fault_events": []}
 
 
-class _HostView:
-    """The slice of an assembly the fault injector uses: the sim pod and the nodes."""
+@dataclass
+class NodeMirror:
+    """The host's copy of one node process's declared topics (what ``pose_columns`` and
+    the other telemetry readers take: a name and ``topics``)."""
 
-    def __init__(self, host: Any, nodes: list[NodeHandle]) -> None:
-        self.sim = host.pod
-        self.nodes = nodes
+    name: str
+    topics: Topics
 
 
-class PoseTelemetry:
-    """Truth against the nav node's estimates every 10 ms (the hybrid run's telemetry: the
-    estimates arrive with the nav node's tick answers)."""
+class HybridTelemetry:
+    """Truth against the nav node's estimates every 10 ms, the hybrid run's telemetry: the
+    estimates and the vehicle state are read from the mirrors of the node processes'
+    topics (``TopicFeed``: shipped with each tick answer), as ``Telemetry`` reads them from
+    the nodes in process."""
 
-    FIELDS = ("t_s", "x_true_m", "v_true_mps", "a_true_mps2", "x_est_m", "v_est_mps",
-              "a_est_mps2", "x_paper_m", "v_paper_mps", "a_paper_mps2", "state")
-
-    def __init__(self, pod: Any) -> None:
+    def __init__(self, pod: Any, node_names: list[str]) -> None:
         self.pod = pod
+        self.mirrors = {name: NodeMirror(name, Topics(check=True)) for name in node_names}
         self.rows: list[tuple[float, ...]] = []
-        nan = float("nan")
-        self._pose: tuple[float, ...] = (nan,) * 6
-        self._state = -1
         self._next = 0
-
-    def note(self, node: str, value: Any) -> None:
-        if node == "nav" and isinstance(value, tuple):
-            self._pose = value
-        elif node == "vehicle" and isinstance(value, int):
-            self._state = value
 
     def sample(self, t_ns: int) -> None:
         if t_ns < self._next:
             return
-        self._next = t_ns + 10_000_000
+        self._next = t_ns + POSE_PERIOD_NS
         p = self.pod.world.pod
         self.rows.append((t_ns * 1e-9, p.position_m, p.velocity_mps, p.accel_mps2,
-                          *self._pose, self._state))
+                          *pose_columns(self.mirrors.get("nav"), self.mirrors.get("vehicle"))))
 
     def estimation(self) -> dict[str, Any]:
-        from harness.summary import estimation_errors
-
         return estimation_errors(self.rows)
 
     def soc(self) -> dict[str, float]:
-        return {}  # the SOC filter's cells stay in the power node's process
+        return {}  # SOC truth against the estimate: the in-process telemetry's (cells.npz)

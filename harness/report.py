@@ -32,7 +32,7 @@ from firmware.vehicle.state_machine import PodState
 from harness.telemetry import NODE_STATUS_NAMES
 
 if TYPE_CHECKING:
-    from harness.run import RunResult
+    from harness.types import RunResult
 
 #: every plot: file name -> caption
 PLOTS = {
@@ -96,12 +96,12 @@ def report_data(result: RunResult, table: np.ndarray | None = None) -> ReportDat
     """The report's data from a run result; ``table`` reuses an already built telemetry
     table (the run directory writer builds it once for the CSV)."""
     tm = result.telemetry
-    data = ReportData(summary=result.summary, expect=dict(getattr(result, "expect", {}) or {}),
+    data = ReportData(summary=result.summary, expect=dict(result.expect),
                       failed=list(result.failed_expectations))
-    data.expectations = list(getattr(result, "expectations", None) or [])
-    sc = getattr(result, "scenario", None)
+    data.expectations = list(result.expectations)
+    sc = result.scenario
     if sc is not None:
-        data.scenario = sc.model_dump(mode="json") if hasattr(sc, "model_dump") else dict(sc)
+        data.scenario = sc.model_dump(mode="json")
         if not data.expect:
             data.expect = {k: v for k, v in (data.scenario.get("expect") or {}).items()
                            if v is not None}

@@ -21,37 +21,30 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import can
-
 from boards.loader import build_sim
 from boards.schema import BoardFileError
 from firmware.runtime.scheduler import Scheduler
 from harness import provenance
+from harness.faults import FaultInjector
 from harness.progress import ProgressBar
 from harness.rundir import RunDir, RunDirError
 from harness.scenario import Scenario, ScenarioError, bounded, builtin_names, load_scenario
 from harness.summary import (
+    Expectation,
     build_summary,
     evaluate_expectations,
     failed_lines,
+    mark_run_end,
     node_report,
     print_summary,
 )
 from harness.telemetry import Telemetry
+from harness.types import InputError, InternalError, RunPlan, RunResult
+
+__all__ = ["FaultInjector", "InputError", "InternalError", "RunResult", "SimRun",
+           "StopRequest", "run_from_args", "write_junit"]
 
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
-
-
-class InputError(Exception):
-    """Bad user input: reported as one line with exit status 2."""
-
-
-class InternalError(Exception):
-    """The tool failed (not the pod): exit status 3, the traceback saved in ``path``."""
-
-    def __init__(self, line: str, path: Path | None) -> None:
-        super().__init__(line)
-        self.path = path
 
 
 class StopRequest:
@@ -126,6 +119,17 @@ def _check_junit(path: str | None) -> Path | None:
     return p
 
 
+def _check_boards_dir(args: argparse.Namespace) -> Path | None:
+    """``--boards DIR``: a directory holding the pod's board files (checked as they load)."""
+    value = getattr(args, "boards", None)
+    if value is None:
+        return None
+    d = Path(value)
+    if not d.is_dir():
+        raise InputError(f"--boards {d}: no such directory")
+    return d
+
+
 def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     if args.list_scenarios:
         for n in builtin_names():
@@ -133,10 +137,14 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
             first = sc.description.strip().split(". ")[0].rstrip(".") if sc.description else ""
             print(f"{n:24s} {sc.duration_s:4.0f} s  {textwrap.shorten(first, 90)}")
         return 0
+    board_dir = _check_boards_dir(args)
     if args.backend == "linux":
         if getattr(args, "can", None):
             raise InputError("--can is the sim backend's hybrid mode; a board's CAN port is "
                              "in its board file")
+        if board_dir is not None:
+            raise InputError("--boards is for the sim backend; --backend linux runs the one "
+                             "board file --board names")
         if not args.board:
             raise InputError("--backend linux needs --board FILE")
         from boards.main import BoardInputError, run_linux
@@ -170,13 +178,14 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
             if can_spec:
                 from harness.hybrid import HybridRun
 
-                plan = SimRun(scenario)
-                result = HybridRun(scenario, can_spec, plan.node_params(), plan.world_config(),
-                                   should_stop=stop).run()
+                plan = RunPlan.from_scenario(scenario)
+                result = HybridRun(scenario, can_spec, plan.node_params, plan.world_config,
+                                   should_stop=stop, board_dir=board_dir).run()
                 rd.open_streams(None)
                 rd.add_frames(result.can_log)
             else:
-                result = SimRun(scenario, realtime=args.realtime, rundir=rd, stop=stop).run()
+                result = SimRun(scenario, realtime=args.realtime, rundir=rd, stop=stop,
+                                board_dir=board_dir).run()
         except (InputError, BoardFileError) as exc:
             rd.discard()  # refused before the first tick: nothing is left on disk
             raise InputError(str(exc)) from None
@@ -190,24 +199,24 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
             if junit is not None:
                 write_junit(junit, scenario.name, [], prov, error=line)
             raise InternalError(line, where) from None
-    summary = result.summary
-    summary["provenance"] = prov
-    summary["can_sha256"] = rd.can_sha256
-    summary["expectations"] = result.expectations
-    rd.finish(summary, result)
+    summary = result.run_summary
+    summary.provenance = prov
+    summary.can_sha256 = rd.can_sha256
+    summary.expectations = [Expectation.model_validate(e) for e in result.expectations]
+    rd.finish(summary.dump(), result)
     if junit is not None:
         write_junit(junit, scenario.name, result.expectations, prov,
-                    error=None if summary["completed"] else
-                    f"stopped by {summary['stopped_by']} at {summary['stopped_at_s']} s",
-                    wall_s=summary.get("wall_s"))
+                    error=None if summary.completed else
+                    f"stopped by {summary.stopped_by} at {summary.stopped_at_s} s",
+                    wall_s=summary.wall_s)
     if not args.quiet:
         print_summary(summary, out)
     for line in result.failed_expectations:
         print(f"EXPECTATION FAILED: {line}")
-    if not summary["completed"]:
-        print(f"hil-run: stopped by {summary['stopped_by']} at {summary['stopped_at_s']} s "
+    if not summary.completed:
+        print(f"hil-run: stopped by {summary.stopped_by} at {summary.stopped_at_s} s "
               f"of simulated time; what ran is in {out}", file=sys.stderr)
-        return EXIT_SIGNAL.get(summary["stopped_by"], 3)
+        return EXIT_SIGNAL.get(summary.stopped_by or "", 3)
     return 1 if result.failed_expectations else 0
 
 
@@ -245,29 +254,6 @@ def write_junit(path: Path, scenario: str, expectations: list[dict[str, Any]],
     tmp.replace(path)
 
 
-class RunResult:
-    def __init__(self, summary: dict[str, Any], can_log: list[can.Message],
-                 failed: list[str], telemetry: Telemetry | None = None,
-                 expect: dict[str, Any] | None = None,
-                 expectations: list[dict[str, Any]] | None = None,
-                 scenario: Scenario | None = None,
-                 frame_counts: Counter[int] | None = None) -> None:
-        self.summary = summary
-        #: the frames, when the run kept them in memory (no run directory); a streamed
-        #: run's frames are in its can.blf
-        self.can_log = can_log
-        self.failed_expectations = failed
-        self.telemetry = telemetry
-        #: the scenario's expectations that were checked (for the report)
-        self.expect = expect or {}
-        #: every expectation with expected, got and pass (summary.json's ``expectations``)
-        self.expectations = expectations or []
-        self.scenario = scenario
-        #: frames seen per identifier
-        self.frame_counts = frame_counts if frame_counts is not None else Counter(
-            m.arbitration_id for m in can_log)
-
-
 class SimRun:
     """The whole pod on the sim backend for one scenario.
 
@@ -276,11 +262,14 @@ class SimRun:
     is polled after every tick: when it returns true the run ends at that tick boundary."""
 
     def __init__(self, scenario: Scenario, realtime: bool = False,
-                 rundir: RunDir | None = None, stop: Any = None) -> None:
+                 rundir: RunDir | None = None, stop: Any = None,
+                 board_dir: Path | None = None) -> None:
         self.scenario = scenario
         self.realtime = realtime
         self.rundir = rundir
         self.stop = stop
+        #: the board files (``hil-run --boards DIR``); None: the packaged ones
+        self.board_dir = board_dir
 
     def _pacer(self):
         start: list[float] = []
@@ -295,39 +284,31 @@ class SimRun:
         return pace
 
     def node_params(self) -> dict[str, dict[str, Any]]:
-        """What the nodes are told by the operator's run plan (as on the real pod, where the
-        plan is loaded before a run): profile, track geometry, pod constants."""
-        sc = self.scenario
-        pr = sc.profile
-        plan = {"accel_mps2": pr.accel_mps2, "top_speed_mps": pr.top_speed_mps,
-                "brake_decel_mps2": pr.brake_decel_mps2}
-        return {
-            "vehicle": {**plan, "mass_kg": sc.pod.mass_kg,
-                        "stop_target_m": sc.track.length_m - pr.stop_margin_m},
-            "nav": {**plan, "wheel_radius_m": sc.pod.wheel_radius_m,
-                    "strip_spacing_m": sc.track.strip_spacing_m,
-                    "track_length_m": sc.track.length_m},
-        }
+        """What the nodes are told by the operator's run plan (``RunPlan``)."""
+        return RunPlan.from_scenario(self.scenario).node_params
 
     def world_config(self) -> dict[str, Any]:
-        """The scenario as plain data for the simulated world."""
-        sc = self.scenario
-        return {"track": sc.track.model_dump(), "pod": sc.pod.model_dump(),
-                "profile": sc.profile.model_dump(), "mass_kg": sc.pod.mass_kg,
-                # no launch planned: the base station's launch falls after the run
-                "launch_at_s": (sc.profile.launch_at_s if sc.profile.launch_at_s is not None
-                                else sc.duration_s + 1.0)}
+        """The scenario as plain data for the simulated world (``RunPlan``)."""
+        return RunPlan.from_scenario(self.scenario).world_config
 
     def run(self) -> RunResult:
         sc = self.scenario
-        asm = build_sim(sc.seed, world_config=self.world_config(),
-                        node_params=self.node_params(),
-                        pacer=self._pacer() if self.realtime else None)
+        plan = RunPlan.from_scenario(sc)
+        asm = build_sim(sc.seed, world_config=plan.world_config,
+                        node_params=plan.node_params,
+                        pacer=self._pacer() if self.realtime else None,
+                        board_dir=self.board_dir)
         self.asm = asm
+        nodes = {n.name: n for n in asm.nodes}
         for node in asm.nodes:
+            node.topics.check = True  # every declared topic's type, on every publish
             node.setup()
         sched = Scheduler(asm.clock, asm.nodes, cost_ns=time.perf_counter_ns)
-        injector = FaultInjector(asm, sc)
+
+        def set_node(name: str, flag: str, value: bool) -> None:
+            setattr(nodes[name], flag, value)  # the runtime's own fault flags (faults.py)
+
+        injector = FaultInjector(asm.sim, sc, list(nodes), set_node)
         injector.schedule_all()  # a bad target: InputError, before the first tick
         self.telemetry = Telemetry(asm)
         sched.on_tick.append(self.telemetry.sample)
@@ -367,7 +348,7 @@ class SimRun:
             rd.drain(wire_log)
         summary = build_summary(sc, [node_report(n) for n in asm.nodes], asm.sim, wall,
                                 injector.records, self.telemetry)
-        mark_run_end(summary, injector.records, t_stop, stopped_by, wall)
+        mark_run_end(summary, t_stop, stopped_by, wall)
         counts = rd.frame_ids if rd is not None else Counter(m.arbitration_id for m in wire_log)
         results = evaluate_expectations(sc, summary, set(counts), asm.nodes[0].dict)
         for node in asm.nodes:
@@ -377,59 +358,3 @@ class SimRun:
                          failed_lines(results), self.telemetry,
                          expect=sc.expect.model_dump(exclude_none=True),
                          expectations=results, scenario=sc, frame_counts=counts)
-
-
-def mark_run_end(summary: dict[str, Any], records: list[dict[str, Any]], t_stop_ns: int,
-                 stopped_by: str | None, wall_s: float) -> None:
-    """How the run ended: ``completed``, ``stopped_by``, the simulated time it reached, and
-    for each fault whether its time came (a run stopped early never injects the rest)."""
-    summary["completed"] = stopped_by is None
-    summary["stopped_by"] = stopped_by
-    summary["stopped_at_s"] = round(t_stop_ns * 1e-9, 6)
-    if stopped_by is not None:
-        summary["duration_s"] = summary["stopped_at_s"]
-        summary["realtime_factor"] = (round(summary["stopped_at_s"] / wall_s, 2)
-                                      if wall_s > 0 else None)
-    for rec in records:
-        rec["injected"] = rec["injected_t_s"] * 1e9 <= t_stop_ns
-
-
-class FaultInjector:
-    """Turns the scenario's fault list into scheduled actions on the sim pod or nodes."""
-
-    def __init__(self, asm: Any, scenario: Scenario) -> None:
-        self.asm = asm
-        self.scenario = scenario
-        self.records: list[dict[str, Any]] = []
-        self.nodes = {n.name: n for n in asm.nodes}
-
-    def schedule_all(self) -> None:
-        for f in self.scenario.faults:
-            params = f.params_dict
-            action = self._action(f.kind, f.target, params)
-            rec = {"kind": f.kind, "target": f.target, "injected_t_s": f.at_s,
-                   "detected_t_s": None, "brake_cmd_t_s": None}
-            self.records.append(rec)
-            self.asm.sim.schedule(int(round(f.at_s * 1e9)), f.kind, f.target, params, action)
-
-    def _node(self, target: str) -> Any:
-        n = self.nodes.get(target)
-        if n is None:
-            raise InputError(f"fault target {target!r}: no such node; nodes: "
-                             + ", ".join(sorted(self.nodes)))
-        return n
-
-    def _action(self, kind: str, target: str, params: dict[str, Any]):
-        if kind == "heartbeat_loss":
-            n = self._node(target)
-
-            return lambda: setattr(n, "heartbeat_enabled", False)
-        if kind == "node_hang":
-            n = self._node(target)
-            return lambda: setattr(n, "hung", True)
-        try:
-            return self.asm.sim.prepare_fault(kind, target, params)
-        except ValueError as exc:
-            raise InputError(bounded(f"fault {kind} on {target}: {exc}")) from None
-
-

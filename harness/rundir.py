@@ -32,9 +32,9 @@ import can
 import numpy as np
 
 if TYPE_CHECKING:
-    from harness.run import RunResult
     from harness.scenario import Scenario
     from harness.telemetry import Telemetry
+    from harness.types import RunResult
 
 log = logging.getLogger(__name__)
 

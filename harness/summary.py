@@ -1,58 +1,223 @@
-"""summary.json of one run and the scenario expectations checked against it."""
+"""summary.json of one run (``RunSummary``, a pydantic model: summary.json is its
+``dump()``) and the scenario expectations checked against it.
+
+Every block of the file has its model here; a key that only some runs have (``final_state``
+without a vehicle node, ``estimation`` without a pose, ``hybrid`` outside the hybrid mode)
+is left out of the dump rather than written as null, as summary.json always did.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, ClassVar, Protocol
+
+from pydantic import BaseModel, ConfigDict, Field, model_serializer
 
 from harness.scenario import Scenario
 
 #: the pod counts as standing still at or below this speed (truth, m/s)
 STANDSTILL_MPS = 0.05
 
-if TYPE_CHECKING:
-    from harness.telemetry import Telemetry
+
+class TelemetryFigures(Protocol):
+    """What the summary takes from a run's telemetry (``harness.telemetry.Telemetry``, the
+    hybrid run's ``HybridTelemetry``)."""
+
+    rows: list[tuple[float, ...]]
+
+    def estimation(self) -> dict[str, Any]: ...
+
+    def soc(self) -> dict[str, float]: ...
 
 
-def estimation_errors(rows: list[tuple[float, ...]]) -> dict[str, Any]:
-    """Errors of our estimator (columns 4-6) and the paper's (7-9) against truth (1-3) in
-    telemetry rows ``(t_s, x, v, a, x_est, v_est, a_est, x_paper, v_paper, a_paper, ...)``."""
-    import numpy as np
+class _Block(BaseModel):
+    """A block of summary.json: strict keys; ``OMIT_NONE`` fields are absent when None."""
 
-    if not rows:
-        return {}
-    a = np.asarray([r[:10] for r in rows], dtype=float)
-    ok = ~np.isnan(a[:, 4])
-    if not ok.any():
-        return {}
-    dx, dv, da = (a[ok, 4] - a[ok, 1]), (a[ok, 5] - a[ok, 2]), (a[ok, 6] - a[ok, 3])
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    OMIT_NONE: ClassVar[frozenset[str]] = frozenset()
 
-    def rms(x: Any) -> float:
-        return round(float(np.sqrt(np.mean(x * x))), 4)
+    @model_serializer(mode="wrap")
+    def _omit_absent(self, handler: Any) -> Any:
+        out = handler(self)
+        for key in self.OMIT_NONE:
+            if out.get(key, 0) is None:
+                del out[key]
+        return out
 
-    out: dict[str, Any] = {"position_rmse_m": rms(dx), "velocity_rmse_mps": rms(dv),
-                           "acceleration_rmse_mps2": rms(da),
-                           "max_position_error_m": round(float(np.max(np.abs(dx))), 4)}
-    pok = ~np.isnan(a[:, 7])
-    if pok.any():
-        out["paper_method"] = {
-            "position_rmse_m": rms(a[pok, 7] - a[pok, 1]),
-            "velocity_rmse_mps": rms(a[pok, 8] - a[pok, 2]),
-            "acceleration_rmse_mps2": rms(a[pok, 9] - a[pok, 3])}
-    return out
+
+class CanSummary(_Block):
+    frames: int
+    bus_load_pct_max: float | None = None
+    errors: int | None = None
+    bitrate: int | None = None
+    #: per node, frames its receive path dropped by reason (only nodes that dropped any)
+    rx_dropped: dict[str, dict[str, int]] | None = None
+    OMIT_NONE = frozenset({"bus_load_pct_max", "errors", "bitrate", "rx_dropped"})
+
+
+class NodeSummary(_Block):
+    """One node's tick timing and what its encoder had to saturate."""
+
+    ticks: int
+    overruns: int
+    tick_cost_us_p50: float
+    tick_cost_us_p99: float
+    #: values ``send`` saturated to the signal's DBC range, per "MESSAGE.signal"
+    tx_saturations: dict[str, int] = Field(default_factory=dict)
+
+
+class SensorSummary(BaseModel):
+    """A device's health counters (``drivers.base.Health.as_summary``)."""
+
+    model_config = ConfigDict(extra="allow")
+    samples: int
+    errors: int
+    stale: int
+    resets: int
+
+
+class FaultRecord(_Block):
+    """An injected fault, when its time came, and when the firmware noticed and braked."""
+
+    kind: str
+    target: str
+    injected_t_s: float
+    detected_t_s: float | None = None
+    brake_cmd_t_s: float | None = None
+    emergency_t_s: float | None = None
+    evidence_t_s: float | None = None
+    detected_by: str | None = None
+    detected_reason: str | None = None
+    injected: bool | None = None
+    OMIT_NONE = frozenset({"detected_by", "detected_reason", "injected"})
+
+
+class EmergencySummary(_Block):
+    triggered: bool
+    reason: str | None
+    t_s: float | None
+    sender: str | None
+
+
+class PaperEstimation(_Block):
+    position_rmse_m: float
+    velocity_rmse_mps: float
+    acceleration_rmse_mps2: float
+
+
+class EstimationSummary(_Block):
+    """Our estimator against truth (and the paper's), plus the nav node's strip counts."""
+
+    position_rmse_m: float
+    velocity_rmse_mps: float
+    acceleration_rmse_mps2: float
+    max_position_error_m: float
+    paper_method: PaperEstimation | None = None
+    strips_seen: int | None = None
+    strips_missed: int | None = None
+    OMIT_NONE = frozenset({"paper_method", "strips_seen", "strips_missed"})
+
+
+class SocSummary(_Block):
+    rmse_pct: float
+    max_error_pct: float
+
+
+class BmsFault(_Block):
+    t_s: float
+    reason: str
+    detail: int
+
+
+class BmsSummary(_Block):
+    balancing_cells_max: int | None = None
+    min_cell_v: float | None = None
+    max_cell_v: float | None = None
+    max_temp_c: float | None = None
+    faults: list[BmsFault] = Field(default_factory=list)
+    OMIT_NONE = frozenset({"balancing_cells_max", "min_cell_v", "max_cell_v", "max_temp_c"})
+
+
+class Expectation(_Block):
+    """One scenario expectation: what was expected, what the run gave, whether it held."""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True,
+                              serialize_by_alias=True)
+    key: str
+    expected: Any
+    got: Any
+    passed: bool = Field(alias="pass")
+    detail: str
+
+
+class HybridSummary(_Block):
+    can: str
+    gateway_frames_to_sim: int
+    gateway_frames_to_real: int
+    gateway_errors: int
+    device_calls: dict[str, int]
+
+
+class RunSummary(_Block):
+    """summary.json: ``RunSummary.model_validate(json.load(f))`` reads one back."""
+
+    scenario: str
+    seed: int
+    duration_s: float | None = None
+    wall_s: float | None = None
+    realtime_factor: float | None = None
+    can: CanSummary
+    nodes: dict[str, NodeSummary] | None = None
+    sensors: dict[str, SensorSummary] | None = None
+    faults: list[FaultRecord] = Field(default_factory=list)
+    crashed: dict[str, str] | None = None
+    #: each node's own ``summary()`` (its detail: transitions, health events, ...)
+    node_detail: dict[str, dict[str, Any]] | None = None
+    final_state: str | None = None
+    emergency: EmergencySummary | None = None
+    stop_position_m: float | None = None
+    track_end_margin_m: float | None = None
+    hv_contactor_closed: bool | None = None
+    final_speed_mps: float | None = None
+    max_speed_mps: float | None = None
+    estimation: EstimationSummary | None = None
+    soc: SocSummary | None = None
+    bms: BmsSummary | None = None
+    completed: bool = False
+    stopped_by: str | None = None
+    stopped_at_s: float | None = None
+    #: a tool failure's one line (the summary of a run that ended in an internal error)
+    error: str | None = None
+    provenance: dict[str, Any] | None = None
+    can_sha256: str | None = None
+    expectations: list[Expectation] | None = None
+    hybrid: HybridSummary | None = None
+    #: absent from summary.json when None; every other key is always written
+    OMIT_NONE = frozenset({
+        "duration_s", "wall_s", "nodes", "sensors", "crashed", "node_detail", "final_state",
+        "emergency", "stop_position_m", "track_end_margin_m", "hv_contactor_closed",
+        "final_speed_mps", "estimation", "soc", "bms", "stopped_at_s", "error",
+        "provenance", "can_sha256", "expectations", "hybrid"})
+
+    def dump(self) -> dict[str, Any]:
+        """summary.json's content as plain data (``model_dump(mode="json")``)."""
+        return self.model_dump(mode="json", fallback=str)
 
 
 def node_report(node: Any) -> dict[str, Any]:
-    """Everything the summary needs from one node, as plain data. In-process runs call it on
-    each node; the hybrid mode calls it in each node's own process and sends it back."""
+    """Everything the summary needs from one node, as plain data: the runtime's public
+    counters and what the node published on its declared topics (``vehicle.state``,
+    ``nav.pose``, ``power.soc``). In-process runs call it on each node; the hybrid mode
+    calls it in each node's own process and sends it back."""
     st = node.stats
     rep: dict[str, Any] = {
         "name": node.name,
         "timing": {"ticks": st.ticks, "overruns": st.overruns,
                    "tick_cost_us_p50": round(st.percentile_us(50), 2),
-                   "tick_cost_us_p99": round(st.percentile_us(99), 2)},
+                   "tick_cost_us_p99": round(st.percentile_us(99), 2),
+                   "tx_saturations": dict(sorted(node.tx_saturations.items()))},
         "sensors": node.sensor_health(),
         "rx_dropped": dict(node.rx.dropped),
         "tx_errors": node.tx_errors,
@@ -60,17 +225,19 @@ def node_report(node: Any) -> dict[str, Any]:
         "detail": node.summary(),
         "fault_events": [(int(t), str(r), int(d)) for t, r, d in node.fault_events],
     }
-    if hasattr(node, "sm"):
-        r = node.ebp.record
+    topics = node.topics
+    veh = topics.get("vehicle.state")
+    if veh is not None:
+        e = veh.emergency
         rep["vehicle"] = {
-            "final_state": node.sm.name,
-            "emergency": None if r is None else {
-                "reason": r.reason, "t_trigger_ns": r.t_trigger_ns, "sender": r.sender,
-                "t_brake_cmd_ns": r.t_brake_cmd_ns}}
-    est = getattr(node, "estimate", None)
+            "final_state": veh.state_name,
+            "emergency": None if e is None else {
+                "reason": e.reason, "t_trigger_ns": e.t_trigger_ns, "sender": e.sender,
+                "t_brake_cmd_ns": e.t_brake_cmd_ns}}
+    est = topics.get("nav.pose")
     if est is not None:
         rep["nav"] = {"strips_seen": est.strips_seen, "strips_missed": est.strips_missed}
-    if hasattr(node, "soc_filter"):
+    if "power.soc" in topics:
         rep["bms"] = {k: v for k, v in rep["detail"].items()
                       if k in ("balancing_cells_max", "min_cell_v", "max_cell_v", "max_temp_c")}
     return rep
@@ -78,66 +245,74 @@ def node_report(node: Any) -> dict[str, Any]:
 
 def build_summary(sc: Scenario, reports: list[dict[str, Any]], sim: Any, wall_s: float,
                   fault_records: list[dict[str, Any]],
-                  telemetry: Telemetry | None = None) -> dict[str, Any]:
-    """``reports`` from ``node_report``; ``sim`` the simulated pod (CAN statistics, truth)."""
+                  telemetry: TelemetryFigures | None = None) -> RunSummary:
+    """``reports`` from ``node_report``; ``sim`` the simulated pod (CAN statistics, truth);
+    ``telemetry`` the pose rows and the estimation and SOC figures."""
     net = sim.can
     sensors: dict[str, Any] = {}
     for r in reports:
         sensors.update(r["sensors"])
-    summary: dict[str, Any] = {
-        "scenario": sc.name,
-        "seed": sc.seed,
-        "duration_s": sc.duration_s,
-        "wall_s": round(wall_s, 3),
-        "realtime_factor": round(sc.duration_s / wall_s, 2) if wall_s > 0 else None,
-        "can": {
-            "frames": net.stats.frames,
-            "bus_load_pct_max": round(net.stats.load_pct_max(), 3),
-            "errors": net.stats.errors + net.stats.dropped + sum(r["tx_errors"] for r in reports),
-            "bitrate": net.bitrate,
-            "rx_dropped": {r["name"]: r["rx_dropped"] for r in reports if r["rx_dropped"]},
-        },
-        "nodes": {r["name"]: r["timing"] for r in reports},
-        "sensors": dict(sorted(sensors.items())),
-        "faults": fault_records,
-        "crashed": {r["name"]: r["crashed"] for r in reports if r["crashed"]},
-    }
-    for r in reports:
-        if r["detail"]:
-            summary.setdefault("node_detail", {})[r["name"]] = r["detail"]
     by_name = {r["name"]: r for r in reports}
+    faults = _fault_latencies(fault_records, reports)
+    world = sim.world
+    s = RunSummary(
+        scenario=sc.name, seed=sc.seed, duration_s=sc.duration_s, wall_s=round(wall_s, 3),
+        realtime_factor=round(sc.duration_s / wall_s, 2) if wall_s > 0 else None,
+        can=CanSummary(
+            frames=net.stats.frames, bus_load_pct_max=round(net.stats.load_pct_max(), 3),
+            errors=net.stats.errors + net.stats.dropped + sum(r["tx_errors"] for r in reports),
+            bitrate=net.bitrate,
+            rx_dropped={r["name"]: r["rx_dropped"] for r in reports if r["rx_dropped"]}),
+        nodes={r["name"]: r["timing"] for r in reports},
+        sensors=dict(sorted(sensors.items())),
+        faults=faults,
+        crashed={r["name"]: r["crashed"] for r in reports if r["crashed"]},
+        node_detail={r["name"]: r["detail"] for r in reports if r["detail"]} or None,
+        stop_position_m=round(world.pod.position_m, 3),
+        track_end_margin_m=round(world.track.length_m - world.pod.position_m, 3),
+        hv_contactor_closed=bool(world.elec.hv_contactor_closed),
+        final_speed_mps=round(world.pod.velocity_mps, 4),
+        max_speed_mps=round(max((r[2] for r in telemetry.rows), default=0.0), 3)
+        if telemetry is not None else None,
+    )
     veh = by_name.get("vehicle", {}).get("vehicle")
     if veh is not None:
-        summary["final_state"] = veh["final_state"]
+        s.final_state = veh["final_state"]
         e = veh["emergency"]
-        summary["emergency"] = {
-            "triggered": e is not None, "reason": e["reason"] if e else None,
-            "t_s": round(e["t_trigger_ns"] * 1e-9, 6) if e else None,
-            "sender": e["sender"] if e else None}
-    world = sim.world
-    summary["stop_position_m"] = round(world.pod.position_m, 3)
-    summary["track_end_margin_m"] = round(world.track.length_m - world.pod.position_m, 3)
-    summary["hv_contactor_closed"] = bool(world.elec.hv_contactor_closed)
-    summary["final_speed_mps"] = round(world.pod.velocity_mps, 4)
-    summary["max_speed_mps"] = round(max((r[2] for r in telemetry.rows), default=0.0), 3) \
-        if telemetry is not None else None
-    _fill_fault_latencies(summary["faults"], reports)
+        s.emergency = EmergencySummary(
+            triggered=e is not None, reason=e["reason"] if e else None,
+            t_s=round(e["t_trigger_ns"] * 1e-9, 6) if e else None,
+            sender=e["sender"] if e else None)
     if telemetry is not None:
         est = telemetry.estimation()
         nav = by_name.get("nav", {}).get("nav")
         if est and nav is not None:
             est.update(nav)
         if est:
-            summary["estimation"] = est
+            s.estimation = EstimationSummary.model_validate(est)
         if telemetry.soc():
-            summary["soc"] = telemetry.soc()
+            s.soc = SocSummary.model_validate(telemetry.soc())
     power = by_name.get("power")
     if power is not None and "bms" in power:
-        summary["bms"] = dict(power["bms"])
-        summary["bms"]["faults"] = [
-            {"t_s": round(t * 1e-9, 4), "reason": r, "detail": d}
-            for t, r, d in power["fault_events"]]
-    return summary
+        s.bms = BmsSummary(**power["bms"], faults=[
+            BmsFault(t_s=round(t * 1e-9, 4), reason=r, detail=d)
+            for t, r, d in power["fault_events"]])
+    return s
+
+
+def mark_run_end(summary: RunSummary, t_stop_ns: int, stopped_by: str | None,
+                 wall_s: float) -> None:
+    """How the run ended: ``completed``, ``stopped_by``, the simulated time it reached, and
+    for each fault whether its time came (a run stopped early never injects the rest)."""
+    summary.completed = stopped_by is None
+    summary.stopped_by = stopped_by
+    summary.stopped_at_s = round(t_stop_ns * 1e-9, 6)
+    if stopped_by is not None:
+        summary.duration_s = summary.stopped_at_s
+        summary.realtime_factor = (round(summary.stopped_at_s / wall_s, 2)
+                                   if wall_s > 0 else None)
+    for rec in summary.faults:
+        rec.injected = rec.injected_t_s * 1e9 <= t_stop_ns
 
 
 #: health codes of ``drivers.base.Health.code`` as words for the fault record
@@ -168,8 +343,10 @@ def _evidence(kind: str, target: str, by_name: dict[str, dict[str, Any]]
     return sorted(out)
 
 
-def _fill_fault_latencies(records: list[dict[str, Any]], reports: list[dict[str, Any]]) -> None:
-    """Detection: the first sign of the fault at or after its injection: a fault any node
+def _fault_latencies(records: list[dict[str, Any]], reports: list[dict[str, Any]]
+                     ) -> list[FaultRecord]:
+    """Each injected fault (the injector's records) with its detection and brake times.
+    Detection: the first sign of the fault at or after its injection: a fault any node
     declared (``emergency_t_s``), or the evidence of a fault ridden through (the target
     device's health, missed strips, missed frames: ``evidence_t_s``), whichever came first.
     Brake command: the vehicle's emergency brake command at or after the injection. All
@@ -178,30 +355,34 @@ def _fill_fault_latencies(records: list[dict[str, Any]], reports: list[dict[str,
     by_name = {r["name"]: r for r in reports}
     veh = by_name.get("vehicle", {}).get("vehicle")
     rec = veh["emergency"] if veh is not None else None
+    out = []
     for f in records:
         t_inj = int(round(f["injected_t_s"] * 1e9))
         hit = next(((t, who, r) for t, who, r in events if t >= t_inj), None)
         seen = next((e for e in _evidence(f["kind"], f["target"], by_name)
                      if e[0] >= f["injected_t_s"] - 1e-9), None)
-        f["emergency_t_s"] = round(hit[0] * 1e-9, 6) if hit is not None else None
-        f["evidence_t_s"] = seen[0] if seen is not None else None
+        fr = FaultRecord(kind=f["kind"], target=f["target"], injected_t_s=f["injected_t_s"],
+                         emergency_t_s=round(hit[0] * 1e-9, 6) if hit is not None else None,
+                         evidence_t_s=seen[0] if seen is not None else None)
         first = None
         if hit is not None:
             first = (round(hit[0] * 1e-9, 6), hit[1], hit[2])
         if seen is not None and (first is None or seen[0] < first[0]):
             first = seen
         if first is not None:
-            f["detected_t_s"], f["detected_by"], f["detected_reason"] = first
+            fr.detected_t_s, fr.detected_by, fr.detected_reason = first
         t_brake = rec["t_brake_cmd_ns"] if rec is not None else None
         if t_brake is not None and t_brake >= t_inj:
-            f["brake_cmd_t_s"] = round(t_brake * 1e-9, 6)
+            fr.brake_cmd_t_s = round(t_brake * 1e-9, 6)
+        out.append(fr)
+    return out
 
 
 def _finite(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def evaluate_expectations(sc: Scenario, summary: dict[str, Any], frame_ids: set[int],
+def evaluate_expectations(sc: Scenario, summary: RunSummary, frame_ids: set[int],
                           dictionary: Any) -> list[dict[str, Any]]:
     """Every expectation the scenario sets, as ``{key, expected, got, pass, detail}``
     (summary.json's ``expectations``); ``frame_ids`` are the IDs seen on the bus. A value
@@ -215,14 +396,14 @@ def evaluate_expectations(sc: Scenario, summary: dict[str, Any], frame_ids: set[
 
     # the two "no_..." checks are off when false (not "must crash")
     if e.no_node_crash:
-        crashed = summary.get("crashed", {})
+        crashed = summary.crashed or {}
         add("no_node_crash", True, sorted(crashed), not crashed,
             f"no_node_crash: crashed nodes {crashed}")
     if e.no_stale_samples:
-        stale = {k: v["stale"] for k, v in summary["sensors"].items() if v["stale"]}
+        stale = {k: v.stale for k, v in (summary.sensors or {}).items() if v.stale}
         add("no_stale_samples", True, stale, not stale, f"no_stale_samples: stale samples {stale}")
     if e.min_can_frames is not None:
-        n = summary["can"]["frames"]
+        n = summary.can.frames
         add("min_can_frames", e.min_can_frames, n, n >= e.min_can_frames,
             f"min_can_frames: {n} < {e.min_can_frames}")
     if e.frames_seen:
@@ -231,34 +412,35 @@ def evaluate_expectations(sc: Scenario, summary: dict[str, Any], frame_ids: set[
         add("frames_seen", list(e.frames_seen), [n for n in e.frames_seen if n not in missing],
             not missing, f"frames_seen: never on the bus: {missing}")
     if e.max_bus_load_pct is not None:
-        load = summary["can"]["bus_load_pct_max"]
+        load = summary.can.bus_load_pct_max
         add("max_bus_load_pct", e.max_bus_load_pct, load,
             _finite(load) and load <= e.max_bus_load_pct,
             f"max_bus_load_pct: {load} > {e.max_bus_load_pct}")
-    emergency = summary.get("emergency", {})
+    em = summary.emergency
     if e.emergency is not None:
-        em = bool(emergency.get("triggered", False))
-        add("emergency", e.emergency, em, em == e.emergency,
-            f"emergency: expected {e.emergency}, got {em}")
+        triggered = em is not None and em.triggered
+        add("emergency", e.emergency, triggered, triggered == e.emergency,
+            f"emergency: expected {e.emergency}, got {triggered}")
     if e.reason is not None:
-        got = emergency.get("reason")
+        got = em.reason if em is not None else None
         add("reason", e.reason, got, got == e.reason, f"reason: expected {e.reason}, got {got}")
     if e.final_state is not None:
-        got = summary.get("final_state")
+        got = summary.final_state
         add("final_state", e.final_state, got, got == e.final_state,
             f"final_state: expected {e.final_state}, got {got}")
     if e.min_track_end_margin_m is not None:
-        got = summary.get("track_end_margin_m")
+        got = summary.track_end_margin_m
         add("min_track_end_margin_m", e.min_track_end_margin_m, got,
             _finite(got) and got >= e.min_track_end_margin_m,
             f"min_track_end_margin_m: stopped {got} m before the end < "
             f"{e.min_track_end_margin_m}")
     if e.contactors_open is not None:
-        is_open = not summary.get("hv_contactor_closed", True)
+        closed = summary.hv_contactor_closed
+        is_open = not (True if closed is None else closed)
         add("contactors_open", e.contactors_open, is_open, is_open == e.contactors_open,
             f"contactors_open: expected {e.contactors_open}, got {is_open}")
     if e.standstill is not None:
-        speed = summary.get("final_speed_mps")
+        speed = summary.final_speed_mps
         still = _finite(speed) and abs(speed) <= STANDSTILL_MPS
         add("standstill", e.standstill, speed, still == e.standstill,
             f"standstill: expected {e.standstill}, pod at {speed} m/s at the end")
@@ -267,17 +449,17 @@ def evaluate_expectations(sc: Scenario, summary: dict[str, Any], frame_ids: set[
                               ("max_brake_latency_s", e.max_brake_latency_s, "brake_cmd_t_s")):
         if limit is None:
             continue
-        for f in summary["faults"]:
-            name = f"{key}[{f['kind']}@{f['target']}]"
-            t = f.get(field)
+        for f in summary.faults:
+            name = f"{key}[{f.kind}@{f.target}]"
+            t = getattr(f, field)
             if t is None:
-                why = ("never injected: the run ended first" if not f.get("injected", True)
+                why = ("never injected: the run ended first" if f.injected is False
                        else f"never reached {field}")
-                add(name, limit, None, False, f"{key}: {f['kind']} on {f['target']} {why}")
+                add(name, limit, None, False, f"{key}: {f.kind} on {f.target} {why}")
                 continue
-            lat = round(t - f["injected_t_s"], 6)
+            lat = round(t - f.injected_t_s, 6)
             add(name, limit, lat, _finite(lat) and lat <= limit,
-                f"{key}: {f['kind']} took {lat:.4f} s > {limit}")
+                f"{key}: {f.kind} took {lat:.4f} s > {limit}")
     return out
 
 
@@ -286,27 +468,33 @@ def failed_lines(results: list[dict[str, Any]]) -> list[str]:
     return [r["detail"] for r in results if not r["pass"]]
 
 
-def check_expectations(sc: Scenario, summary: dict[str, Any], frame_ids: set[int],
+def check_expectations(sc: Scenario, summary: RunSummary, frame_ids: set[int],
                        dictionary: Any) -> list[str]:
     """Each failed expectation as one line; ``frame_ids`` are the IDs seen on the bus."""
     return failed_lines(evaluate_expectations(sc, summary, frame_ids, dictionary))
 
 
-def print_summary(s: dict[str, Any], out: Path) -> None:
-    print(f"scenario {s['scenario']}  seed {s['seed']}  simulated {s['duration_s']:.1f} s  "
-          f"wall {s['wall_s']:.2f} s  realtime x{s['realtime_factor']}")
-    c = s["can"]
-    print(f"CAN  frames {c['frames']}  bus load max {c['bus_load_pct_max']:.1f} %  "
-          f"errors {c['errors']}  ({c['bitrate'] // 1000} kbit/s)")
+def print_summary(s: RunSummary, out: Path) -> None:
+    print(f"scenario {s.scenario}  seed {s.seed}  simulated {s.duration_s:.1f} s  "
+          f"wall {s.wall_s:.2f} s  realtime x{s.realtime_factor}")
+    c = s.can
+    print(f"CAN  frames {c.frames}  bus load max {c.bus_load_pct_max:.1f} %  "
+          f"errors {c.errors}  ({(c.bitrate or 0) // 1000} kbit/s)")
+    nodes = s.nodes or {}
     print(f"{'node':8s} {'ticks':>7s} {'overruns':>8s} {'p50 us':>8s} {'p99 us':>8s}")
-    for name, n in s["nodes"].items():
-        print(f"{name:8s} {n['ticks']:7d} {n['overruns']:8d} {n['tick_cost_us_p50']:8.1f} "
-              f"{n['tick_cost_us_p99']:8.1f}")
-    if s.get("sensors"):
+    for name, n in nodes.items():
+        print(f"{name:8s} {n.ticks:7d} {n.overruns:8d} {n.tick_cost_us_p50:8.1f} "
+              f"{n.tick_cost_us_p99:8.1f}")
+    for name, n in nodes.items():
+        if any(n.tx_saturations.values()):
+            sat = ", ".join(f"{k} x{v}" for k, v in n.tx_saturations.items() if v)
+            print(f"{name}: values saturated to their DBC range: {sat}")
+    if s.sensors:
         print(f"{'sensor':24s} {'samples':>8s} {'errors':>7s} {'stale':>6s} {'resets':>6s}")
-        for name, h in s["sensors"].items():
-            print(f"{name:24s} {h['samples']:8d} {h['errors']:7d} {h['stale']:6d} {h['resets']:6d}")
+        for name, h in s.sensors.items():
+            print(f"{name:24s} {h.samples:8d} {h.errors:7d} {h.stale:6d} {h.resets:6d}")
+    plain = s.dump()
     for key in ("final_state", "emergency", "estimation", "soc", "bms"):
-        if key in s:
-            print(f"{key}: {json.dumps(s[key])}")
+        if key in plain:
+            print(f"{key}: {json.dumps(plain[key])}")
     print(f"run directory: {out}")

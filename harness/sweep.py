@@ -28,8 +28,9 @@ from typing import Any
 import numpy as np
 
 from boards.schema import BoardFileError
-from harness.run import InputError, SimRun
+from harness.run import SimRun
 from harness.scenario import Scenario, ScenarioError, load_scenario
+from harness.types import InputError
 
 log = logging.getLogger("hil-run.sweep")
 

@@ -13,9 +13,13 @@ factor, so sampling must stay in the noise):
   truth, balancing: numpy copies, no per-cell Python), written to ``cells.npz``;
 * every 1 s: the SOC error statistics of summary.json.
 
-The ICC detector runs at 1..4 Hz inside the power node; each of its updates is recorded as
-it happens (a pass-through wrapper on the detector instance, see ``_tap_icc``), so the ICC
-plot shows every value the detector compared against its threshold.
+Everything of the firmware is read from the nodes' declared topics
+(``firmware.runtime.topic_types``: ``nav.pose``, ``nav.pose_paper``, ``vehicle.state``,
+``power.soc``, ``power.cells``, ``power.status``, the device samples) and the runtime's
+public counters (status, fault events); the world's truth from the simulator. The ICC
+detector runs at 1..4 Hz inside the power node and appends each update to the log topic
+``power.icc``; the log is drained after every tick (at most one update per tick, the log
+keeps 16), so the ICC plot shows every value the detector compared against its threshold.
 
 telemetry.csv is streamed (``open_stream`` / ``flush`` / ``close``): a row, once written,
 never changes, so a reader (or a ``kill -9``) sees a final file up to its last line. Every
@@ -99,18 +103,58 @@ _NAN = float("nan")
 _MAX = np.maximum.reduce
 
 
-def _attr(obj: Any, name: str) -> float:
-    """A node attribute as a float (bools as 0/1); NaN without the node or attribute."""
-    v = getattr(obj, name, None) if obj is not None else None
-    return _NAN if v is None else float(v)
-
-
 def _topic(node: Any, topic: str, field: str) -> float:
-    """A field of a node's newest sample of ``topic`` (NaN before the first)."""
+    """A field of a node's newest sample of ``topic`` as a float (bools as 0/1; NaN without
+    the node, before the first sample, or when the sample has no such value)."""
     if node is None:
         return _NAN
     v = getattr(node.topics.get(topic), field, None)
     return _NAN if v is None else float(v)
+
+
+def _value(node: Any, topic: str) -> Any:
+    """A node's newest value of a declared topic (None without the node or before it)."""
+    return None if node is None else node.topics.get(topic)
+
+
+def pose_columns(nav: Any, vehicle: Any) -> tuple[float, ...]:
+    """The firmware's part of a 10 ms row: our pose and the paper's (``nav.pose``,
+    ``nav.pose_paper``; NaN before the first), the vehicle state (``vehicle.state``; -1
+    without one). ``nav``/``vehicle``: anything with ``topics`` (a node, a mirror)."""
+    est = _value(nav, "nav.pose")
+    pap = _value(nav, "nav.pose_paper")
+    veh = _value(vehicle, "vehicle.state")
+    nan = _NAN
+    return (est.position_m if est else nan, est.velocity_mps if est else nan,
+            est.accel_mps2 if est else nan, pap.position_m if pap else nan,
+            pap.velocity_mps if pap else nan, pap.accel_mps2 if pap else nan,
+            veh.state if veh is not None else -1)
+
+
+def estimation_errors(rows: list[tuple[float, ...]]) -> dict[str, Any]:
+    """Errors of our estimator (columns 4-6) and the paper's (7-9) against truth (1-3) in
+    telemetry rows ``(t_s, x, v, a, x_est, v_est, a_est, x_paper, v_paper, a_paper, ...)``."""
+    if not rows:
+        return {}
+    a = np.asarray([r[:10] for r in rows], dtype=float)
+    ok = ~np.isnan(a[:, 4])
+    if not ok.any():
+        return {}
+    dx, dv, da = (a[ok, 4] - a[ok, 1]), (a[ok, 5] - a[ok, 2]), (a[ok, 6] - a[ok, 3])
+
+    def rms(x: Any) -> float:
+        return round(float(np.sqrt(np.mean(x * x))), 4)
+
+    out: dict[str, Any] = {"position_rmse_m": rms(dx), "velocity_rmse_mps": rms(dv),
+                           "acceleration_rmse_mps2": rms(da),
+                           "max_position_error_m": round(float(np.max(np.abs(dx))), 4)}
+    pok = ~np.isnan(a[:, 7])
+    if pok.any():
+        out["paper_method"] = {
+            "position_rmse_m": rms(a[pok, 7] - a[pok, 1]),
+            "velocity_rmse_mps": rms(a[pok, 8] - a[pok, 2]),
+            "acceleration_rmse_mps2": rms(a[pok, 9] - a[pok, 3])}
+    return out
 
 
 class Telemetry:
@@ -156,7 +200,11 @@ class Telemetry:
         self.icc_gate_open: list[np.ndarray] = []
         self.icc_thresholds: list[float] = []
         self._icc_last: Any = None
-        self._tap_icc()
+        #: how far the ``power.icc`` and ``nav.strip_used`` logs have been read
+        self._icc_read = 0
+        self._strips_read = 0
+        #: (edge t_s, strip index) of every strip our estimator used
+        self.strips_used: list[tuple[float, int]] = []
 
     # ---------------------------------------------------------------- columns
     @property
@@ -260,38 +308,34 @@ class Telemetry:
         busy = np.array([st.windows.get(i, 0) for i in range(n)], dtype=float)
         return t, 100.0 * busy / st.window_ns
 
-    # ---------------------------------------------------------------- ICC tap
-    def _tap_icc(self) -> None:
-        """Record each result of the power node's ICC detector; the call itself is untouched
-        (same arguments, same return value), so the firmware behaves identically."""
+    # ---------------------------------------------------------------- logs
+    def _drain_logs(self) -> None:
+        """Read what the log topics got since the last call: every ICC detector update
+        (``power.icc``), every strip our estimator used (``nav.strip_used``)."""
         power = self.nodes.get("power")
-        detector = getattr(power, "icc", None)
-        if detector is None or not hasattr(detector, "update"):
-            return
-        update = detector.update
-        clock = self.asm.clock
-
-        def recorded_update(*args: Any, **kwargs: Any) -> Any:
-            res = update(*args, **kwargs)
-            self._icc_last = res
-            self.icc_t_s.append(clock.now_ns() * 1e-9)
-            self.icc_values.append(np.array(res.icc, dtype=np.float32))
-            self.icc_gate_open.append(np.array(res.pair_gate_open, dtype=bool))
-            self.icc_thresholds.append(float(res.threshold))
-            return res
-
-        detector.update = recorded_update
+        if power is not None and power.topics.appended("power.icc") != self._icc_read:
+            updates, self._icc_read = power.topics.log_since("power.icc", self._icc_read)
+            for u, _t in updates:
+                self._icc_last = u
+                self.icc_t_s.append(u.t_ns * 1e-9)
+                self.icc_values.append(np.array(u.icc, dtype=np.float32))
+                self.icc_gate_open.append(np.array(u.gate_open, dtype=bool))
+                self.icc_thresholds.append(float(u.threshold))
+        nav = self.nodes.get("nav")
+        if nav is not None and nav.topics.appended("nav.strip_used") != self._strips_read:
+            used, self._strips_read = nav.topics.log_since("nav.strip_used", self._strips_read)
+            self.strips_used += [(u.t_edge_ns * 1e-9, u.strip_index) for u, _t in used]
 
     # ---------------------------------------------------------------- sampling
     def _sample_soc(self, t_ns: int) -> None:
         if t_ns < self._next_soc:
             return
         self._next_soc = t_ns + SOC_STATS_PERIOD_NS
-        power = self.nodes.get("power")
+        soc = _value(self.nodes.get("power"), "power.soc")
         pack = self.asm.sim.world.parts.get("pack_hv")
-        if power is None or pack is None or not getattr(power, "soc_initialised", False):
+        if soc is None or pack is None or not soc.initialised:
             return
-        err = (np.asarray(power.soc_filter.soc) - pack.pack.true_soc()) * 100.0
+        err = (np.asarray(soc.soc) - pack.pack.true_soc()) * 100.0
         self.soc_sq_sum += float(np.sum(err * err))
         self.soc_n += err.size
         self.soc_max_err = max(self.soc_max_err, float(np.max(np.abs(err))))
@@ -304,8 +348,10 @@ class Telemetry:
         pack = self.asm.sim.world.parts.get("pack_hv")
         est = (_NAN,) * 3
         soc_est = None
-        if power is not None and getattr(power, "soc_initialised", False):
-            soc_est = s = np.array(power.soc_filter.soc, dtype=float)
+        soc = _value(power, "power.soc")
+        cells = _value(power, "power.cells")
+        if soc is not None and soc.initialised:
+            soc_est = s = np.array(soc.soc, dtype=float)
             est = (float(s.mean()) * 100.0, float(s.min()) * 100.0, float(s.max()) * 100.0)
         true = (_NAN,) * 5
         if pack is not None:
@@ -313,13 +359,13 @@ class Telemetry:
             v = pack.voltages()
             true = (float(s.mean()) * 100.0, float(s.min()) * 100.0, float(s.max()) * 100.0,
                     float(v.min()), float(v.max()))
-            self._sample_cells(t_ns, power, s, v, soc_est)
-        current = float(getattr(power, "current_a", _NAN)) if power is not None else _NAN
+            self._sample_cells(t_ns, cells, s, v, soc_est)
+        current = float(cells.current_a) if cells is not None else _NAN
         icc = (_NAN,) * 3
         res = self._icc_last
         if res is not None:
             finite = np.isfinite(res.icc)
-            trusted = finite & res.pair_gate_open
+            trusted = finite & res.gate_open
             icc = (float(res.icc[finite].min()) if finite.any() else _NAN,
                    float(res.icc[trusted].min()) if trusted.any() else _NAN,
                    float(res.threshold))
@@ -329,16 +375,16 @@ class Telemetry:
             code = NODE_CRASHED if n.crashed else NODE_HUNG if n.hung else \
                 NODE_RUNNING if n.heartbeat_enabled else NODE_HEARTBEAT_OFF
             node_cols += [float(code), float(len(n.fault_events))]
-        self._slow = (*est, *true, current, *icc, *node_cols, *self._sample_env(pack, power),
+        self._slow = (*est, *true, current, *icc, *node_cols, *self._sample_env(pack, power, cells),
                       *self._sample_actuators(power))
 
-    def _sample_env(self, pack: Any, power: Any) -> tuple[float, ...]:
+    def _sample_env(self, pack: Any, power: Any, cells: Any) -> tuple[float, ...]:
         """Pressures and temperatures: the world's truth and the nodes' newest samples
-        (read only: a topic lookup and attributes, nothing the firmware sees)."""
+        (read only: topic lookups, nothing the firmware sees)."""
         env = self.asm.sim.world.env
         front, rear = self.nodes.get("front"), self.nodes.get("rear")
         cell_true = float(_MAX(pack.pack.temperatures_c())) if pack is not None else _NAN
-        temps = getattr(power, "cell_temps", None)
+        temps = cells.cell_temps_c if cells is not None else None
         cell_meas = _NAN
         if temps is not None and len(temps):
             cell_meas = float(_MAX(temps))  # NaN only until every monitor has reported
@@ -368,51 +414,47 @@ class Telemetry:
             brakes = (_NAN,) * 4
         mc = self._mc
         return (
-            _attr(veh, "brake_cmd"), _attr(veh, "brake_path"), *brakes,
+            _topic(veh, "vehicle.state", "brake_cmd"), _topic(veh, "vehicle.state", "brake_path"),
+            *brakes,
             _topic(veh, "brake_valves", "pressure_switch"),
             *(float(x) for x in (list(world.pod.brake_target_mm) + [_NAN] * 4)[:4]),
             *(_topic(front, d, "distance_mm") for d in GAP_DEVICES),
-            _attr(veh, "contactors_close"), _attr(power, "contactor_cmd"),
+            _topic(veh, "vehicle.state", "contactors_close"),
+            _topic(power, "power.status", "contactor_cmd"),
             _topic(power, "hv_contactor", "closed"), float(world.elec.hv_contactor_closed),
             float(world.elec.hv_bus_v),
-            _attr(veh, "motor_enabled"), _attr(veh, "torque_cmd_nm"),
+            _topic(veh, "vehicle.state", "motor_enabled"),
+            _topic(veh, "vehicle.state", "torque_cmd_nm"),
             float(mc.torque_nm) if mc is not None else _NAN,
-            _attr(power, "fault_bits"),
+            _topic(power, "power.status", "fault_bits"),
         )
 
-    def _sample_cells(self, t_ns: int, power: Any, soc_true: np.ndarray, v_true: np.ndarray,
+    def _sample_cells(self, t_ns: int, cells: Any, soc_true: np.ndarray, v_true: np.ndarray,
                       soc_est: np.ndarray | None) -> None:
         n = soc_true.shape
         self.cell_t_s.append(t_ns * 1e-9)
         self.cell_v_true.append(v_true.astype(np.float32))
-        measured = getattr(power, "cell_v", None)
+        measured = cells.cell_v if cells is not None else None
         self.cell_v_measured.append(np.array(measured, dtype=np.float32) if measured is not None
                                     else np.full(n, np.nan, dtype=np.float32))
         self.cell_soc_est.append(soc_est.astype(np.float32) if soc_est is not None
                                  else np.full(n, np.nan, dtype=np.float32))
         self.cell_soc_true.append(soc_true.astype(np.float32))
-        bal = getattr(power, "balancing", None)
+        bal = cells.balancing if cells is not None else None
         self.cell_balancing.append(np.array(bal, dtype=bool) if bal is not None
                                    else np.zeros(n, dtype=bool))
 
     def sample(self, t_ns: int) -> None:
+        """After every tick: read the log topics; every 10 ms a row."""
+        self._drain_logs()
         if t_ns < self._next:
             return
         self._sample_soc(t_ns)
         self._sample_slow(t_ns)
         self._next = t_ns + POSE_PERIOD_NS
         pod = self.asm.sim.world.pod
-        nav = self.nodes.get("nav")
-        est = getattr(nav, "estimate", None)
-        pap = getattr(nav, "paper_estimate", None)
-        veh = self.nodes.get("vehicle")
-        state = int(veh.sm.state) if veh is not None and hasattr(veh, "sm") else -1
-        nan = _NAN
-        self.rows.append((
-            t_ns * 1e-9, pod.position_m, pod.velocity_mps, pod.accel_mps2,
-            est.position_m if est else nan, est.velocity_mps if est else nan,
-            est.accel_mps2 if est else nan, pap.position_m if pap else nan,
-            pap.velocity_mps if pap else nan, pap.accel_mps2 if pap else nan, state))
+        self.rows.append((t_ns * 1e-9, pod.position_m, pod.velocity_mps, pod.accel_mps2,
+                          *pose_columns(self.nodes.get("nav"), self.nodes.get("vehicle"))))
         self.slow_rows.append(self._slow)
 
     # ---------------------------------------------------------------- arrays for the report
@@ -422,6 +464,8 @@ class Telemetry:
         ``soc_true`` (n x cells, SOC as a fraction), ``balancing`` (n x cells), ``icc_t_s``
         (m), ``icc`` / ``icc_gate_open`` (m x pairs; pair i is cells i and i+1 mod N),
         ``icc_threshold`` (m)."""
+        self._drain_logs()
+
         def stack(rows: list[np.ndarray], dtype: Any) -> np.ndarray:
             return np.vstack(rows).astype(dtype) if rows else np.empty((0, 0), dtype=dtype)
 
@@ -441,17 +485,15 @@ class Telemetry:
     def events(self) -> dict[str, Any]:
         """What the state timeline needs: vehicle state transitions, every node's declared
         faults, the strips our estimator used, the strip positions (truth)."""
-        veh = self.nodes.get("vehicle")
-        sm = getattr(veh, "sm", None)
-        transitions = [(t * 1e-9, int(a), int(b), why) for t, a, b, why in sm.history] \
-            if sm is not None else []
+        self._drain_logs()
+        veh = _value(self.nodes.get("vehicle"), "vehicle.state")
+        transitions = [(t * 1e-9, a, b, why) for t, a, b, why in veh.transitions] \
+            if veh is not None else []
         faults = sorted((t * 1e-9, n.name, r) for n in self.asm.nodes
                         for (t, r, _d) in n.fault_events)
-        nav = self.nodes.get("nav")
-        ours = getattr(nav, "ours", None)
-        strip_log = [(t * 1e-9, int(j)) for t, j in getattr(ours, "strip_log", [])]
         track = self.asm.sim.world.track
-        return {"transitions": transitions, "node_faults": faults, "strips_used": strip_log,
+        return {"transitions": transitions, "node_faults": faults,
+                "strips_used": list(self.strips_used),
                 "strip_positions_m": list(track.strip_positions_m()),
                 "missing_strips": sorted(getattr(track, "missing_strips", ()))}
 
@@ -460,15 +502,16 @@ class Telemetry:
         environment plots draw them): cabin pressure and IR temperature (front), internal
         pressure (rear), cell temperature and voltages (power)."""
         out: dict[str, float] = {}
-        for node, attr, key in (("front", "min_cabin_pa", "min_cabin_pressure_pa"),
-                                ("front", "over_temp_c", "over_temp_c"),
-                                ("rear", "min_internal_pa", "min_internal_pressure_pa"),
-                                ("power", "cell_ot_c", "cell_over_temp_c"),
-                                ("power", "cell_ov_v", "cell_ov_v"),
-                                ("power", "cell_uv_v", "cell_uv_v")):
-            v = getattr(self.nodes.get(node), attr, None)
-            if v is not None:
-                out[key] = float(v)
+        for node, keys in (("front", ("min_cabin_pressure_pa", "over_temp_c")),
+                           ("rear", ("min_internal_pressure_pa",)),
+                           ("power", ("cell_over_temp_c", "cell_ov_v", "cell_uv_v"))):
+            n = self.nodes.get(node)
+            if n is None:
+                continue
+            cfg = n.cfg.model_dump()  # the node's typed configuration, defaults filled in
+            for key in keys:
+                if cfg.get(key) is not None:
+                    out[key] = float(cfg[key])
         return out
 
     def tick_hz(self) -> dict[str, float]:
@@ -483,8 +526,6 @@ class Telemetry:
                 "max_error_pct": round(self.soc_max_err, 4)}
 
     def estimation(self) -> dict[str, Any]:
-        from harness.summary import estimation_errors
-
         return estimation_errors(self.rows)
 
 

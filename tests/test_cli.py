@@ -148,3 +148,34 @@ def test_failed_expectation_exit_1(tmp_path: Path) -> None:
 def test_list_scenarios() -> None:
     r = hil("--list-scenarios")
     assert r.returncode == 0 and "nominal" in r.stdout
+
+
+def test_summary_json_is_a_run_summary(short_run: Path) -> None:
+    """summary.json is the dump of the typed model: it validates, and dumping what was read
+    gives the file's content back (no key added, dropped or changed in type)."""
+    from harness.summary import RunSummary
+
+    raw = json.loads((short_run / "summary.json").read_text())
+    s = RunSummary.model_validate(raw)
+    assert s.dump() == raw
+    assert s.can.frames > 0 and s.completed and not s.emergency.triggered
+    assert all(all(v > 0 for v in n.tx_saturations.values()) for n in s.nodes.values())
+    with pytest.raises(ValueError, match="nodez"):
+        RunSummary.model_validate({**raw, "nodez": {}})
+
+
+def test_a_saturated_signal_is_counted_in_the_summary_and_printed(tmp_path: Path) -> None:
+    """An 8 km track puts the vehicle's stop target past VC_STATE.stop_target_m's DBC range
+    (6553.5 m): the frame goes out saturated, and the summary says so."""
+    from harness.summary import RunSummary
+
+    p = tmp_path / "long.yaml"
+    p.write_text("name: long_track\nduration_s: 1\nseed: 1\ntrack:\n  length_m: 8000\n"
+                 "profile:\n  launch_at_s: null\nexpect:\n  no_node_crash: true\n")
+    out = tmp_path / "o"
+    r = hil("--scenario", str(p), "--out", str(out))
+    assert r.returncode == 0, r.stdout + r.stderr
+    s = RunSummary.model_validate(json.loads((out / "summary.json").read_text()))
+    sat = s.nodes["vehicle"].tx_saturations
+    assert sat.get("VC_STATE.stop_target_m", 0) >= 9, sat  # 10 Hz over one second
+    assert "vehicle: values saturated to their DBC range: VC_STATE.stop_target_m x" in r.stdout

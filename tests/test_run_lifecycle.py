@@ -16,7 +16,7 @@ from pathlib import Path
 import can
 import pytest
 
-from firmware import cli
+from harness import cli
 from harness.rundir import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]

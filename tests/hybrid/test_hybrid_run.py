@@ -81,3 +81,19 @@ def test_a_bad_can_spec_is_one_clear_line(spec: str, tmp_path: Path) -> None:
 def test_can_with_realtime_is_refused(tmp_path: Path) -> None:
     r = hil("--scenario", "short_run", "--can", private_bus(), "--realtime")
     assert r.returncode == 2 and "--realtime" in r.stderr
+
+
+def test_hybrid_mode_takes_the_board_files_of_boards_dir(tmp_path: Path) -> None:
+    import shutil
+
+    from boards.loader import BOARD_DIR
+
+    boards = tmp_path / "boards"
+    shutil.copytree(BOARD_DIR, boards, ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    front = boards / "sama5d27_front.toml"
+    front.write_text(front.read_text().replace("osrs_p = 4", "osrs_p = 3"))
+    r = hil("--scenario", "short_run", "--can", private_bus(), "--boards", str(boards),
+            "--out", str(tmp_path / "run"), "--quiet")
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "params.osrs_p" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "run").exists()
