@@ -62,6 +62,8 @@ def _node_block(node: Any, elapsed_ns: int) -> dict[str, Any]:
             "tick_cost_us_p99": round(st.percentile_us(99), 2),
             "load_pct": round(st.load_pct(elapsed_ns), 3),
             "tx_frames": node.tx_frames, "tx_errors": node.tx_errors,
+            "tx_saturations": dict(sorted(node.tx_saturations.items())),
+            "tx_invalid": dict(sorted(node.tx_invalid.items())),
             "rx_accepted": node.rx.accepted, "rx_dropped": dict(node.rx.dropped)}
 
 

@@ -172,18 +172,22 @@ class Driver:
         self.health.present = True
         self.health.consecutive_errors = 0
 
-    def try_probe(self) -> bool:
+    def try_probe(self, t_ns: int | None = None) -> bool:
         """Probe and swallow the error into the health record: the node reports the device
-        missing and keeps running."""
+        missing and keeps running. With ``t_ns`` (the node's probe time) the next config
+        re-check, or re-probe of a missing device, is due one ``recheck_period_ns`` later."""
         try:
             self.probe()
-            return True
+            ok = True
         except (HalError, DriverError) as exc:
             self._last_recheck_ns = None
             self.health.present = False
             self.health.errors += 1
             self.health.last_error = f"{type(exc).__name__}: {exc}"
-            return False
+            ok = False
+        if t_ns is not None:
+            self._last_recheck_ns = t_ns
+        return ok
 
     def poll(self, t_ns: int) -> Any:
         """One scheduler step. Returns a new sample or None."""

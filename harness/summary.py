@@ -66,6 +66,8 @@ class NodeSummary(_Block):
     tick_cost_us_p99: float
     #: values ``send`` saturated to the signal's DBC range, per "MESSAGE.signal"
     tx_saturations: dict[str, int] = Field(default_factory=dict)
+    #: frames ``send`` dropped for a NaN or non-number, per "MESSAGE.signal"
+    tx_invalid: dict[str, int] = Field(default_factory=dict)
 
 
 class SensorSummary(BaseModel):
@@ -217,7 +219,8 @@ def node_report(node: Any) -> dict[str, Any]:
         "timing": {"ticks": st.ticks, "overruns": st.overruns,
                    "tick_cost_us_p50": round(st.percentile_us(50), 2),
                    "tick_cost_us_p99": round(st.percentile_us(99), 2),
-                   "tx_saturations": dict(sorted(node.tx_saturations.items()))},
+                   "tx_saturations": dict(sorted(node.tx_saturations.items())),
+                   "tx_invalid": dict(sorted(node.tx_invalid.items()))},
         "sensors": node.sensor_health(),
         "rx_dropped": dict(node.rx.dropped),
         "tx_errors": node.tx_errors,
@@ -489,6 +492,9 @@ def print_summary(s: RunSummary, out: Path) -> None:
         if any(n.tx_saturations.values()):
             sat = ", ".join(f"{k} x{v}" for k, v in n.tx_saturations.items() if v)
             print(f"{name}: values saturated to their DBC range: {sat}")
+        if any(n.tx_invalid.values()):
+            bad = ", ".join(f"{k} x{v}" for k, v in n.tx_invalid.items() if v)
+            print(f"{name}: frames dropped for a value that is not a number: {bad}")
     if s.sensors:
         print(f"{'sensor':24s} {'samples':>8s} {'errors':>7s} {'stale':>6s} {'resets':>6s}")
         for name, h in s.sensors.items():

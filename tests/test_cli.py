@@ -179,3 +179,18 @@ def test_a_saturated_signal_is_counted_in_the_summary_and_printed(tmp_path: Path
     sat = s.nodes["vehicle"].tx_saturations
     assert sat.get("VC_STATE.stop_target_m", 0) >= 9, sat  # 10 Hz over one second
     assert "vehicle: values saturated to their DBC range: VC_STATE.stop_target_m x" in r.stdout
+
+
+def test_a_frame_dropped_for_a_nan_is_counted_in_the_node_summary() -> None:
+    from bus.dictionary import MessageDictionary
+    from firmware.runtime.node import Node, NodeContext
+    from harness.summary import NodeSummary, node_report
+
+    n = Node(NodeContext(name="front", clock=None, can_bus=None,  # type: ignore[arg-type]
+                         dictionary=MessageDictionary()))
+    n.send("FRONT_ENV", {"cabin_pressure_pa": float("nan"), "cabin_temp_c": 20.0,
+                         "ir_object_temp_c": 20.0, "ir_die_temp_c": 20.0, "bmp_health": 0,
+                         "tmp_health": 0, "counter": 1})
+    block = NodeSummary.model_validate(node_report(n)["timing"])
+    assert block.tx_invalid == {"FRONT_ENV.cabin_pressure_pa": 1}
+    assert block.tx_saturations == {}

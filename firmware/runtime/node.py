@@ -192,8 +192,7 @@ class Node:
         return found
 
     def _probe_one(self, dev_name: str, drv: Any, t_ns: int) -> bool:
-        ok = drv.try_probe()
-        drv._last_recheck_ns = t_ns
+        ok = drv.try_probe(t_ns)
         if not ok:
             self.log.warning("%s: device %s missing: %s", self.name, dev_name,
                              drv.health.last_error)

@@ -193,3 +193,20 @@ def test_the_ready_timeout_fires_once_per_timeout() -> None:
         errors.append(drv.health.errors)
     # the wait starts at the first poll (0): over 20 ms at 25 ms, then again at 50 ms
     assert errors.index(1) == 5 and errors.index(2) == 10 and errors[-1] == 2
+
+
+@pytest.mark.parametrize("probe_ok", [True, False])
+def test_a_probe_at_t_makes_the_next_recheck_due_one_period_later(probe_ok: bool) -> None:
+    d = FakeDriver()
+    if not probe_ok:
+        def refuse() -> None:
+            raise NackError("fake: no ACK")
+
+        d._probe = refuse  # type: ignore[method-assign]
+    t0 = 7 * MS
+    assert d.try_probe(t0) is probe_ok
+    assert not d.recheck_due(t0 + d.recheck_period_ns - 1)
+    assert d.recheck_due(t0 + d.recheck_period_ns)
+    # without a time (a test probing by hand) the re-check is due at once, as before
+    d2 = FakeDriver()
+    assert d2.try_probe() and d2.recheck_due(0)

@@ -30,7 +30,6 @@ from boards.blackbox import BlackBox, TapBus, can_files, read_events, read_frame
 from bus.dictionary import MessageDictionary
 from drivers.base import Driver
 from firmware.nodes.front import FrontModule
-from firmware.nodes.health_watch import HealthWatch, watch_task
 from firmware.runtime.heartbeat import HeartbeatMonitor
 from firmware.runtime.node import Node, NodeContext, Task
 from firmware.runtime.scheduler import Scheduler
@@ -243,6 +242,9 @@ def test_unwritable_dir_is_survived_and_counted(virtual_board, tmp_path, caplog)
     s = json.loads((out / "summary.json").read_text())
     assert 40 <= s["nodes"]["front"]["ticks"] <= 52  # the node ran its full time
     assert s["nodes"]["front"]["tx_frames"] > 0 and s["crashed"] == {}
+    # the encoder's counters as in the sim summary (a board run names what it saturated)
+    assert isinstance(s["nodes"]["front"]["tx_saturations"], dict)
+    assert s["nodes"]["front"]["tx_invalid"] == {}
     b = s["blackbox"]
     assert b["errors"]["can"] >= 1 and b["errors"]["events"] >= 1
     assert b["frames"] == 0 and b["frames_dropped"] == s["nodes"]["front"]["tx_frames"]
@@ -467,18 +469,15 @@ class Supervisor(Node):
     explode = False
 
     def setup(self) -> None:
-        self.health_watch = HealthWatch(self.devices)
         self.hb = HeartbeatMonitor(("vehicle",), timeout_ns=200_000_000,
                                    boot_grace_ns=10**12, start_ns=self.clock.now_ns())
         self.subscribe("HB_VEHICLE", lambda sig, t: self.hb.beat(
             "vehicle", int(sig["counter"]), int(sig["state"]), int(sig["health"]), t))
         self.subscribe("EMCY_VEHICLE", lambda sig, t: None)
-        self.probe_devices()
-        super().setup()
+        super().setup()  # probes the devices and starts the health watch
 
     def rate_table(self) -> list[Task]:
-        return [self.device_task("imu", 100), watch_task(self.health_watch),
-                Task("supervise", 10, 100, self._supervise)]
+        return [self.device_task("imu", 100), Task("supervise", 10, 100, self._supervise)]
 
     def _supervise(self, t_ns: int) -> None:
         if self.explode:

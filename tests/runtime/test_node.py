@@ -37,10 +37,12 @@ class FakeDriver:
         self.probes = 0
         self.rechecks: list[int] = []
         self.recheck_asked: list[int] = []
+        self.probe_times: list[int | None] = []
 
-    def try_probe(self) -> bool:
+    def try_probe(self, t_ns: int | None = None) -> bool:
         self.probed = True
         self.probes += 1
+        self.probe_times.append(t_ns)
         self.health.present = self.probe_ok
         return self.probe_ok
 
@@ -111,6 +113,8 @@ def test_setup_probes_and_starts_the_health_watch_once() -> None:
     n = Tabled(ctx(devs, rates={"a": 20, "b": 50}))
     n.setup()
     assert [d.probes for d in devs.values()] == [1, 1]
+    # the probe time is handed over: the next re-check (or re-probe) is due from it
+    assert [d.probe_times for d in devs.values()] == [[n.clock.now_ns()]] * 2
     assert [t.name for t in n.tasks].count("health_watch") == 1
     assert n.health_watch.devices is devs
 
