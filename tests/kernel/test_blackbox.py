@@ -56,6 +56,20 @@ def _key(m: can.Message) -> tuple[int, bytes]:
     return m.arbitration_id, bytes(m.data)
 
 
+def unreceived(sent: list[can.Message], received: list[can.Message]) -> list[can.Message]:
+    """The frames of ``sent`` the peer never got, when ``received`` is ``sent`` in order
+    with some left out; a received frame out of that order fails here."""
+    lost: list[can.Message] = []
+    i = 0
+    for m in sent:
+        if i < len(received) and _key(received[i]) == _key(m):
+            i += 1
+        else:
+            lost.append(m)
+    assert i == len(received), f"received frame {i} was never sent: {_key(received[i])}"
+    return lost
+
+
 class Listener:
     """The peer's receive side in a thread: every frame the node puts on the wire (a
     downed link is one ``CanBusOffError`` here, then frames again)."""
@@ -151,13 +165,19 @@ def test_hil_run_on_vcan_keeps_a_black_box(kenv, tmp_path: Path) -> None:
     assert [_key(m) for m in rx] == [_key(m) for _, m in sent]
     lags = [m.timestamp - t for (t, _), m in zip(sent, rx, strict=True)]
     assert all(-0.5 < lag < 0.5 for lag in lags), lags
-    # sent: every frame the peer received (the bus-off sends failed and never left)
+    # sent: every frame the peer received, in order (the bus-off sends failed and are not
+    # there); a sent frame is one the kernel accepted, and one accepted as the link went
+    # down may be dropped with the device's queue: at most one such, just before the bus-off
+    ev = read_events(bb)
     tx = [m for m in frames if not m.is_rx]
-    assert [_key(m) for m in tx] == [_key(m) for m in listener.frames]
+    lost = unreceived(tx, listener.frames)
+    off_t = [e["t"] for e in ev if e["event"] == "can_bus_off"]
+    assert len(lost) <= 1, [(m.timestamp, _key(m)) for m in lost]
+    assert all(off_t and off_t[0] - 1.0 <= m.timestamp <= off_t[0] for m in lost), (
+        [m.timestamp for m in lost], off_t)
     assert len(tx) == summary["can"]["front"]["tx_frames"] > 100
     assert {m.channel for m in frames} == {chan}
 
-    ev = read_events(bb)
     kinds = [e["event"] for e in ev]
     assert kinds[0] == "start" and ev[0]["channel"] == chan and ev[0]["boot_id"]
     emcy_ev = [e for e in ev if e["event"] == "emergency_frame"]

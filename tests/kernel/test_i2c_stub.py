@@ -226,8 +226,9 @@ def test_pointer_register_chips(stub_path: str, kenv, compatible: str, chip: str
         drv.probe()
         got = poll_until_sample(drv, sim.period_ns)
         for q, v in quantities.items():
-            assert getattr(got, q) == getattr(sim.sample, q)
-            assert close_to(getattr(got, q), v, drv.resolution(q)), (q, getattr(got, q), v)
+            assert got.quantity_value(q) == sim.sample.quantity_value(q)
+            value = got.quantity_value(q)
+            assert close_to(value, v, drv.resolution(q)), (q, value, v)
         assert drv.check_config(2 * 10**9) and drv.health.resets == 0  # config reads back
         assert drv.health.errors == 0
     finally:
@@ -290,8 +291,8 @@ def test_bq76940_without_crc_is_served(stub_path: str, kenv) -> None:
         assert (drv.gain_uv, drv.offset_mv) == (sim.driver.gain_uv, sim.driver.offset_mv)
         got = poll_until_sample(drv, sim.period_ns)
         for q, v in cells.items():
-            assert getattr(got, q) == getattr(sim.sample, q)
-            assert close_to(getattr(got, q), v, drv.resolution(q)), (q, getattr(got, q))
+            assert got.quantity_value(q) == sim.sample.quantity_value(q)
+            assert close_to(got.quantity_value(q), v, drv.resolution(q)), (q, got.quantity_value(q))
         assert drv.health.errors == 0
     finally:
         bus.close()
