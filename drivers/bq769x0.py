@@ -1,16 +1,8 @@
 """TI BQ769x0 battery monitor/protector (BQ76920, BQ76930, BQ76940), over I2C with CRC-8.
 
-Sources (facts restated, no code copied):
-- [BQ-DS]   TI SLUSBK2I, BQ76920/30/40 datasheet (Oct 2013, rev. Mar 2022).
-- [LibreSolar] LibreSolar/bms-firmware on GitHub, ``app/src/bq769x0/`` (registers.h and
-  bms_bq769x0.c); [NuttX] apache/nuttx, ``include/nuttx/power/bq769x0.h`` and its driver.
-- [E2E-nnnnnn]: threads of TI's E2E power-management forum (e2e.ti.com), by thread id.
-- [E2E-752518] CRC vectors: write 10 05 40 -> CRC 0x24, read 11 40 -> CRC 0x85.
-- [E2E-838739] ADC gain/offset worked example and the OV/UV trip encoding steps.
-- [E2E-975509] 16-bit pack voltage formula quoted from [BQ-DS] §8.3.1.1.6.
-- [E2E-985977] 13-cell BQ76940: VC9-VC8 and VC14-VC13 shorted (CB9/CB14 unused); CBx bits
-  map to physical inputs; balancing runs at ~70 % duty.
-- [E2E-1012375] thermistor: V_TSx = ADC x 382 uV/LSB, R_TS = 10k x V_TSx / (3.3 - V_TSx).
+Sources: the list in ``chips/bq769x0.py`` ([BQ-DS], [LibreSolar], [NuttX], [E2E-nnnnnn]),
+and what this driver takes from them besides the facts:
+- [E2E-985977] CBx bits map to physical inputs; balancing runs at ~70 % duty.
 - [E2E-1100450] a write with a wrong CRC byte fails on the host ("Write failed"), i.e. the
   chip NACKs it (inferred).
 

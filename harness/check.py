@@ -29,19 +29,14 @@ import typing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from harness.exits import EXIT_INPUT, EXIT_OK, OneLineParser
+
 if TYPE_CHECKING:
     from boards.schema import BoardFile
 
-EXIT_OK, EXIT_INPUT = 0, 2
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, no traceback
-        self.exit(EXIT_INPUT, f"hil-run check: error: {message}\n")
-
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="hil-run check",
+    p = OneLineParser(prog="hil-run check",
                 description="Validate board files (schema, driver params, node params, "
                             "simulation overlays) without hardware. Exit 0 when all are good, "
                             "2 otherwise.")

@@ -18,8 +18,16 @@ import sys
 import tempfile
 import traceback
 
-EXIT_OK, EXIT_EXPECTATION, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
-EXIT_SIGINT, EXIT_SIGTERM = 130, 143
+from harness.exits import (  # noqa: F401 - the statuses are part of this module's interface
+    EXIT_EXPECTATION,
+    EXIT_INPUT,
+    EXIT_INTERNAL,
+    EXIT_OK,
+    EXIT_SIGINT,
+    EXIT_SIGTERM,
+    OneLineParser,
+)
+
 EXIT_CODES = """exit status:
   0    the run completed and every expectation holds
   1    an expectation failed (each printed as EXPECTATION FAILED: ...)
@@ -32,13 +40,8 @@ EXIT_CODES = """exit status:
   143  stopped by SIGTERM (systemctl stop, a CI timeout): the same as 130"""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, no traceback
-        self.exit(2, f"hil-run: error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="hil-run", description="Run the hyperloop pod runtime.",
+    p = OneLineParser(prog="hil-run", description="Run the hyperloop pod runtime.",
                 formatter_class=argparse.RawDescriptionHelpFormatter,
                 epilog="Monte Carlo over seeds: hil-run sweep --help; CAN log to CSV: "
                        "hil-run decode --help; board files without hardware: hil-run check "
@@ -73,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def build_sweep_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="hil-run sweep",
+    p = OneLineParser(prog="hil-run sweep", error_prog="hil-run",
                 description="Run one scenario over N seeds in parallel worker processes and "
                             "write aggregate figures (sweep.json) and a table.")
     p.add_argument("--scenario", default="nominal", help="built-in name or YAML file")

@@ -38,8 +38,8 @@ from typing import IO, Any
 
 import can
 
-#: exit statuses: decoded (notes on stderr are fine) / bad input
-EXIT_OK, EXIT_INPUT = 0, 2
+from harness.exits import EXIT_INPUT, EXIT_OK, OneLineParser
+
 #: python-can's BLF file header size: an unfinalised header states this as the file size
 _BLF_HEADER_SIZE = int(getattr(can.io.blf, "FILE_HEADER_SIZE", 144))
 
@@ -48,13 +48,8 @@ class DecodeInputError(Exception):
     """Input that cannot be decoded: one line, exit 2."""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, no traceback
-        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="hil-run decode",
+    p = OneLineParser(prog="hil-run decode",
                 description="Decode a CAN log (BLF, or any format python-can reads by "
                             "suffix) with the DBC into a CSV: t_s, id, name, then one column "
                             "per DBC signal.")

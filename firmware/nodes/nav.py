@@ -19,7 +19,8 @@ from firmware.nav.attitude import AttitudeAverager
 from firmware.nav.paper_kf import PaperHierarchicalKF
 from firmware.nav.pose_ekf import PoseEstimator
 from firmware.nav.types import NavInputs, PaperKFConfig, PoseEstimate, PoseEstimatorConfig
-from firmware.runtime.node import Node, NodeConfig
+from firmware.nodes.profile import PlannedProfileConfig
+from firmware.runtime.node import Node
 from firmware.runtime.topic_types import StripUsed
 from firmware.vehicle.profile import RunPlan
 from firmware.vehicle.state_machine import PodState
@@ -32,7 +33,7 @@ class NavigationController(Node):
     tick_hz = 100
     heartbeat_message = "HB_NAV"
 
-    class Config(NodeConfig):
+    class Config(PlannedProfileConfig):
         """Track geometry and pod constants (the run plan states them for a run), and the
         planned profile the estimator's prediction follows."""
 
@@ -44,9 +45,6 @@ class NavigationController(Node):
         #: old; its error is the speed times that timing uncertainty, not the 1/sqrt(12)
         #: count quantisation alone
         encoder_sigma_counts: float = Field(20.0, gt=0.0)
-        accel_mps2: float = Field(4.0, gt=0.0, le=30.0)
-        top_speed_mps: float = Field(25.0, gt=0.0, le=200.0)
-        brake_decel_mps2: float = Field(8.0, gt=0.0, le=30.0)
 
     cfg: Config
     DEVICES = ("bno055",)

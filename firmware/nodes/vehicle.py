@@ -13,9 +13,10 @@ from typing import Any
 
 from pydantic import Field
 
+from firmware.nodes.profile import PlannedProfileConfig
 from firmware.runtime.health_watch import SequenceWatch
 from firmware.runtime.heartbeat import HeartbeatMonitor
-from firmware.runtime.node import Node, NodeConfig
+from firmware.runtime.node import Node
 from firmware.runtime.topic_types import EmergencyInfo, VehicleState
 from firmware.vehicle.ebp import EbpConfig, EmergencyBrakingProtocol, Phase
 from firmware.vehicle.profile import RunPlan
@@ -31,13 +32,10 @@ class VehicleController(Node):
     tick_hz = 100
     heartbeat_message = "HB_VEHICLE"
 
-    class Config(NodeConfig):
+    class Config(PlannedProfileConfig):
         """The planned profile and pod constants (the run plan states them for a run), the
         speed loop and the supervision timing."""
 
-        accel_mps2: float = Field(4.0, gt=0.0, le=30.0)
-        top_speed_mps: float = Field(25.0, gt=0.0, le=200.0)
-        brake_decel_mps2: float = Field(8.0, gt=0.0, le=30.0)
         stop_target_m: float = Field(1150.0, gt=0.0, le=100_000.0)
         mass_kg: float = Field(250.0, gt=0.0, le=100_000.0)
         #: effective radius of the thrust: torque = force * r

@@ -34,6 +34,7 @@ from sim_backend.models import bno055 as bno
 from sim_backend.models.bq769x0 import _CRC8
 from sim_backend.models.strip_sensor import StripSensorModel
 from sim_backend.world import World
+from tests.runtime.test_scheduler import FakeClock
 
 DB = load_database()
 
@@ -314,17 +315,6 @@ def test_stacked_ocv_gather_is_the_five_gathers() -> None:
 
 # ----------------------------------------------------------------------------- scheduler
 
-class _FakeClock:
-    def __init__(self) -> None:
-        self.t = 0
-
-    def now_ns(self) -> int:
-        return self.t
-
-    def sleep_until(self, t_ns: int) -> None:
-        self.t = max(self.t, t_ns)
-
-
 class _Rated(Node):
     tick_hz = 100
 
@@ -340,7 +330,7 @@ class _Rated(Node):
 
 
 def _schedule(rates_per_node: list[list[float]], use_table: bool) -> list:
-    clock, trace = _FakeClock(), []
+    clock, trace = FakeClock(), []
     nodes = []
     for j, rates in enumerate(rates_per_node):
         n = _Rated(NodeContext(name=f"n{j}", clock=clock, can_bus=None,

@@ -12,17 +12,7 @@ from pydantic import Field, ValidationError
 from bus.dictionary import MessageDictionary
 from drivers.base import Health
 from firmware.runtime.node import Node, NodeConfig, NodeContext
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.t = 0
-
-    def now_ns(self) -> int:
-        return self.t
-
-    def sleep_until(self, t_ns: int) -> None:
-        self.t = max(self.t, t_ns)
+from tests.runtime.test_scheduler import FakeClock
 
 
 class FakeDriver:
