@@ -92,6 +92,19 @@ BAT_GAIN_FACTOR = 4
 TS_MASK = 0x3FFF  # 14-bit TS ADC
 CC_LSB_V = 8.44e-6  # coulomb counter, signed 16-bit
 ADC_PERIOD_NS = 250_000_000  # scheduler: cells/BAT/TS and one CC reading every 250 ms
+# cell ADC timing [BQ-DS §8.3.1.1.2]: "For each contiguous set of five cells (VC1 to VC5, VC6
+# to VC10, ...), when no cells in that set are being balanced, each cell is measured over a
+# 50 ms decimation window and a complete update is available every 250 ms"; in the BQ76930
+# and BQ76940 "every set of five cells above the primary five is measured in parallel";
+# "when any cells in a set of 5 are being balanced, those affected cells are measured in a
+# reduced 12.5 ms decimation period". Which window an input takes within the 250 ms (its
+# slot) is not stated: (VC input - 1) mod 5 in input order is the models' reading (UNVERIFIED)
+ADC_SLOTS = 5
+ADC_SLOT_NS = 50_000_000
+ADC_SLOT_BALANCING_NS = 12_500_000
+# "a nominal full-scale unsigned range of 0-6.275 V and LSB of 382 uV" [BQ-DS §8.3.1.1.2];
+# the trimmed GAIN is 365..396 uV/LSB (GAIN_BASE_UV + code)
+VC_LSB_NOMINAL_V = 382e-6
 # OV/UV trip: the 14-bit threshold is 10-OV_T-1000 / 01-UV_T-0000 [E2E-838739], [LibreSolar]
 OV_TRIP_BASE = 0x2008
 UV_TRIP_BASE = 0x1000

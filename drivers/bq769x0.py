@@ -22,11 +22,35 @@ What the driver does
   (ADC_EN|TEMP_SEL) and SYS_CTRL2 (DELAY_DIS|CC_EN|CC_ONESHOT): a mismatch is a silent reset,
   counted and re-initialised.
 - Poll at 4 Hz (``default_rate_hz``): the chip's scheduler converts every cell, BAT and TS
-  every 250 ms and the coulomb counter integrates over 250 ms [NuttX], [LibreSolar]; polling
-  faster only re-reads the previous conversion. Each step reads SYS_STAT, the coulomb counter
-  only when CC_READY is set, the VCx block, BAT and the TS block, then writes 1 to exactly
-  the SYS_STAT bits it handled (CC_READY and the fault bits it reported), so a bit that
-  rises between the read and the write is never lost.
+  every 250 ms and the coulomb counter integrates over 250 ms [NuttX], [LibreSolar]. With
+  CC_EN on, CC_READY rises at the end of every cycle (UNVERIFIED: the CC's 250 ms window
+  taken to be the cell ADC's cycle), so CC_READY is the new-conversion flag: a step
+  reads SYS_STAT and, only when CC_READY is set, the coulomb counter, the VCx block, BAT and
+  the TS block, then writes 1 to exactly the SYS_STAT bits it handled (CC_READY and the
+  fault bits it reported), so a bit that rises between the read and the write is never
+  lost. A step that finds CC_READY clear returns nothing (the registers still hold the
+  conversion already collected), unless a fault bit is set: that sample repeats the last
+  conversion's readings (``new_conversion`` False) with the new faults. So each conversion
+  is collected once whatever the chip's phase, and a conversion lost between two steps
+  (two cycle ends between them) is counted in ``missed_conversions``.
+- Conversion time: each sample says when the cycle whose readings it holds ended
+  (``conversion_t_ns``, within +-``conversion_tol_ns``). With the ALERT pin wired (the
+  handle's ``alert_line``, a GPIO line with timestamped edges; ``attach_alert``) it is the
+  rising edge that CC_READY made, exact; that edge is trusted only when ALERT was low after
+  the previous step and SYS_STAT holds nothing but CC_READY, OV and UV (a fault rising
+  first would own the edge). Otherwise it is bracketed: after the step that saw CC_READY
+  clear (or cleared it) and at or before the step that saw it set, and within the last
+  250 ms; the bracket is intersected with the previous one carried on by whole cycles
+  (widened by ``cycle_drift_ns`` per cycle, UNVERIFIED), so steps at different phases of the
+  cycle narrow it. Polled at exactly 4 Hz without ALERT it stays 250 ms wide (+-125 ms).
+  The steps lock onto the chip's cycle: after a conversion the next bus access is at its
+  earliest possible next one.
+- Per cell: ``cell_slots`` (slot s = (VC input - 1) mod 5: the input is converted over
+  [s x 50 ms, (s + 1) x 50 ms) of the cycle, the groups of 5 in parallel [BQ-DS]),
+  ``cell_balancing`` (its group had a CELLBAL bit set, as this driver wrote it, when its
+  slot began: the chip then converts it over the last 12.5 ms of the slot, placement
+  UNVERIFIED; the driver reads no clock, so a write is dated by the step it follows) and
+  ``cell_windows_ns`` (the window each reading is the mean over, from ``conversion_t_ns``).
 - Faults: OCD, SCD, OV, UV, OVRD_ALERT, DEVICE_XREADY decoded into ``sample.faults`` and
   counted in ``fault_counts``. The chip opens the FETs itself on OV (CHG) and UV/OCD/SCD
   (DSG); the driver then takes the chip's FET state as the commanded one, so a later re-init
@@ -37,9 +61,10 @@ What the driver does
   ``on_alert(t_ns)`` and the next poll collects at once. Without the GPIO the 4 Hz poll of
   SYS_STAT is the fallback.
 - Stuck: with CC_EN on, CC_READY must come every 250 ms whatever the physics. No CC_READY
-  for ``cc_timeout_polls`` collections (default 8, 2 s) sets ``health.stuck`` (the chip's
-  scheduler has stopped); identical cell frames alone are not a fault (a resting pack with a
-  quiet ADC legitimately repeats), so the frame comparison is off unless ``stuck_frames`` > 0.
+  for ``cc_timeout_polls`` cycles (default 8, 2 s) sets ``health.stuck`` (the chip's
+  scheduler has stopped; no sample comes either: a stopped chip's registers are not new);
+  identical cell frames alone are not a fault (a resting pack with a quiet ADC legitimately
+  repeats), so the frame comparison is off unless ``stuck_frames`` > 0.
 
 UNVERIFIED assumptions (all configurable)
 - ``cc_sign`` = -1: CC counts are negative for discharge (LibreSolar treats positive CC as
@@ -62,6 +87,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
@@ -71,6 +97,9 @@ from pydantic import Field, ValidationInfo, model_validator
 from chips.bq769x0 import (
     ADC_EN,
     ADC_PERIOD_NS,
+    ADC_SLOT_BALANCING_NS,
+    ADC_SLOT_NS,
+    ADC_SLOTS,
     ADCGAIN1,
     ADCGAIN1_MASK,
     ADCGAIN1_SHIFT,
@@ -88,6 +117,7 @@ from chips.bq769x0 import (
     CC_ONESHOT,
     CC_READY,
     CELLBAL1,
+    CELLS_PER_GROUP,
     CHG_ON,
     DELAY_DIS,
     DEVICE_XREADY,
@@ -149,6 +179,9 @@ FAULT_BITS: dict[str, int] = {
 }
 FAULT_MASK = OCD | SCD | OV | UV | OVRD_ALERT | DEVICE_XREADY
 PROTECTION_MASK = OCD | SCD | OV | UV  # the chip opens a FET on these
+#: SYS_STAT bits that may share CC_READY's ALERT edge (OV/UV are compared on a conversion's
+#: codes, so they rise with it: UNVERIFIED); any other bit may have raised ALERT first
+EDGE_SHARING_BITS = CC_READY | OV | UV
 
 # config bits compared by check_config (reserved / read-only / self-changing bits masked)
 CONFIG_MASKS: dict[str, int] = {
@@ -408,6 +441,23 @@ class Bq769x0Sample(Sample):
     faults: frozenset[str]
     chg_on: bool
     dsg_on: bool
+    #: end of the 250 ms cycle whose readings this sample holds, on the clock the driver is
+    #: polled with (ns); exact from the ALERT edge, else the middle of the driver's bracket;
+    #: None when no conversion has been collected yet
+    conversion_t_ns: int | None = None
+    #: the true cycle end lies within +-this of ``conversion_t_ns`` (0 from an ALERT edge)
+    conversion_tol_ns: int | None = None
+    #: False for a fault-only sample between conversions: its readings are those of the
+    #: sample before (same ``conversion_t_ns``), not read again
+    new_conversion: bool = True
+    #: per cell in use: its conversion slot 0..4 ((VC input - 1) mod 5)
+    cell_slots: tuple[int, ...] = ()
+    #: per cell in use: its group of 5 was being balanced when its slot began (12.5 ms
+    #: window, noisier), as far as the driver knows its own CELLBAL writes
+    cell_balancing: tuple[bool, ...] = ()
+    #: per cell in use: (start, end) ns of the window its reading is the mean over, from
+    #: ``conversion_t_ns`` (None with it)
+    cell_windows_ns: tuple[tuple[int, int], ...] | None = None
 
     def quantity_value(self, quantity: str) -> Any:
         for pattern, values in ((_CELL_Q, self.cell_v), (_TS_Q, self.temps_c)):
@@ -505,11 +555,15 @@ class Bq769x0(Driver):
         bat_offset_cells: int | None = Field(None, ge=0)
         #: close CHG and DSG at start
         fets_on_start: bool = False
-        #: collections without CC_READY that mark the chip's scheduler stopped (stuck)
+        #: 250 ms cycles without CC_READY that mark the chip's scheduler stopped (stuck)
         cc_timeout_polls: int = Field(8, ge=1)
         #: identical cell frames in a row that mark the output stuck (0 = off: a resting
         #: pack legitimately repeats)
         stuck_frames: int = Field(0, ge=0)
+        #: how far (ns) the chip's 250 ms cycle may move per cycle against the host's clock,
+        #: when the conversion time is carried on from the previous cycle (UNVERIFIED: the
+        #: datasheet's oscillator tolerance was not retrieved; 0.2 % of a cycle)
+        cycle_drift_ns: int = Field(500_000, ge=0, le=ADC_PERIOD_NS // 4)
 
         @model_validator(mode="after")
         def _fits_chip(self, info: ValidationInfo) -> Bq769x0.Params:
@@ -589,6 +643,21 @@ class Bq769x0(Driver):
         self.fault_counts: dict[str, int] = {k: 0 for k in FAULT_BITS}
         self.xready_events = 0
         self.config_mismatches: list[tuple[str, int, int]] = []
+        self.cycle_drift_ns = p.cycle_drift_ns
+        #: per cell in use: conversion slot and group of 5 (from ``cell_inputs``)
+        self.cell_slots = tuple((i - 1) % ADC_SLOTS for i in self.cell_inputs)
+        self.cell_groups = tuple((i - 1) // CELLS_PER_GROUP for i in self.cell_inputs)
+        #: new conversions collected, and those lost between two steps (counted by time)
+        self.conversions = 0
+        self.missed_conversions = 0
+        #: the chip's ALERT pin as a GPIO line with timestamped edges, when the board wires it
+        self.alert_line: Any = None
+        self._now_ns: int | None = None  # the time of the step in progress (or the last)
+        self._balance_log: deque[tuple[int, int]] = deque(maxlen=16)
+        self._reset_timing()
+        line = getattr(handle, "alert_line", None)
+        if line is not None:
+            self.attach_alert(line)
 
     # derived register values -----------------------------------------------------------------
     @property
@@ -659,6 +728,23 @@ class Bq769x0(Driver):
         self._cc_missing = 0
         self._same_frames = 0
         self.health.stuck = False
+        # a (re)configured chip may have restarted its cycle (a reset moves its phase)
+        self._reset_timing()
+
+    def _reset_timing(self) -> None:
+        """Forget what is known of the chip's cycle and of ALERT's state."""
+        #: the latest time SYS_STAT was seen or made clear (the next conversion is later)
+        self._clear_ns: int | None = None
+        #: the bracket (lo, hi] of the last collected conversion's true time
+        self._conv_lo: int | None = None
+        self._conv_hi: int | None = None
+        #: ALERT is known to have been low since ``_clear_ns`` began (its next rising edge
+        #: is the next SYS_STAT bit)
+        self._alert_low = False
+        self._cc_wait_from: int | None = None
+        self._overdue_from: int | None = None
+        if self.alert_line is not None:
+            self.alert_line.read_edge_events()  # edges from before now own no conversion
 
     def _config_ok(self) -> bool:
         want = self._expected_config()
@@ -700,6 +786,26 @@ class Bq769x0(Driver):
     def _write_balance(self, mask: int) -> None:
         for grp in range(self.variant.groups):
             self.regmap.write(f"CELLBAL{grp + 1}", (mask >> (5 * grp)) & 0x1F)
+        self._log_balance(mask)
+
+    def _log_balance(self, mask: int) -> None:
+        """The CELLBAL state from the present step on (the driver reads no clock: the step's
+        time stands for a write between steps)."""
+        t = self._now_ns if self._now_ns is not None else 0
+        log = self._balance_log
+        if log and log[-1][0] >= t:
+            log[-1] = (log[-1][0], mask)  # a later write in the same step replaces it
+        else:
+            log.append((t, mask))
+
+    def _balance_at(self, t_ns: int) -> int:
+        """The CELLBAL mask this driver had written by ``t_ns``."""
+        mask = 0
+        for t, m in self._balance_log:
+            if t > t_ns:
+                break
+            mask = m
+        return mask
 
     def enter_ship_mode(self) -> None:
         """SHIP mode: SHUT_A/SHUT_B written 00 -> 01 -> 10 [LibreSolar], [NuttX]. The chip stops
@@ -722,42 +828,117 @@ class Bq769x0(Driver):
         if ready is not None and t_ns < ready:
             self._collect_at(t_ns)
 
-    # measure / collect ---------------------------------------------------------------------
-    # The chip's scheduler converts every ADC_PERIOD_NS on its own once ADC_EN is set: the
-    # cycle is measured once (the first conversion), then collected on that 250 ms grid.
-    def _measure(self, t_ns: int) -> int:
-        return t_ns + ADC_PERIOD_NS  # the first conversion after ADC_EN
+    def attach_alert(self, line: Any) -> None:
+        """Take the chip's ALERT pin: a GPIO line (``hal.gpio.GpioLine``) whose rising edges
+        carry the time CC_READY rose, i.e. the conversion's end."""
+        self.alert_line = line
+        line.read_edge_events()
+        self._alert_low = False
 
-    def _next_ready(self, t_ns: int) -> int:
-        # the first grid point after t_ns, counted from the conversion just collected
-        ready = self.ready_ns
-        assert ready is not None
-        return ready + ((t_ns - ready) // ADC_PERIOD_NS + 1) * ADC_PERIOD_NS
+    # measure / collect ---------------------------------------------------------------------
+    # The chip's scheduler converts every ADC_PERIOD_NS on its own; CC_READY says a new one is
+    # there. After each the next bus access waits for the earliest time the next can be.
+    def _step(self, t_ns: int) -> Bq769x0Sample | None:
+        self._now_ns = t_ns
+        return super()._step(t_ns)
+
+    def recheck_due(self, t_ns: int) -> bool:
+        """Also due, once, when CC_READY is overdue (a cycle and the drift after the latest
+        time the last conversion can have been): a chip that reset silently has lost CC_EN
+        and gives no more samples, so its config is checked now rather than at the next
+        periodic re-check (up to 1 s later)."""
+        hi = self._conv_hi
+        if (hi is not None and self._overdue_from != hi
+                and t_ns - hi > ADC_PERIOD_NS + self.cycle_drift_ns):
+            self._overdue_from = hi
+            return True
+        return super().recheck_due(t_ns)
+
+    def _measure(self, t_ns: int) -> None:
+        if self._cc_wait_from is None:
+            self._cc_wait_from = t_ns  # CC_EN was set by the configure before this step
+        return None  # read SYS_STAT at once
+
+    def _next_ready(self, t_ns: int) -> int | None:
+        lo = self._conv_lo
+        if lo is None:
+            return None  # the cycle is not known yet: look at every step
+        return lo + ADC_PERIOD_NS - self.cycle_drift_ns
+
+    def _rising_edges(self) -> list[int]:
+        line = self.alert_line
+        if line is None:
+            return []
+        return [e.t_ns for e in line.read_edge_events() if e.rising]
+
+    def _bracket(self, low: int | None, high: int, edge: int | None) -> tuple[int, int]:
+        """(lo, hi]: where the conversion the registers hold ended, seen set at ``high``
+        after SYS_STAT was clear at ``low``; exact from a trusted ALERT ``edge``."""
+        period = ADC_PERIOD_NS
+        plo, phi = self._conv_lo, self._conv_hi
+        if edge is not None:
+            if plo is not None and phi is not None:
+                mid = phi - (phi - plo) // 2
+                self.missed_conversions += max(0, round((edge - mid) / period) - 1)
+            return edge - 1, edge
+        # the latest conversion before ``high`` ended within the last cycle
+        lo = high - period if low is None else max(low, high - period)
+        hi = high
+        if plo is None or phi is None:
+            return lo, hi
+        # the previous conversion carried on by whole cycles, widened by the drift
+        pieces = []
+        first = max(1, (lo - phi) // period)
+        for k in range(first, first + 3):
+            m = k * self.cycle_drift_ns
+            a, b = max(lo, plo + k * period - m), min(hi, phi + k * period + m)
+            if a < b:
+                pieces.append((k, a, b))
+        if not pieces:
+            return lo, hi  # the chip's cycle moved (a reset): start over from this bracket
+        if len(pieces) == 1:
+            self.missed_conversions += pieces[0][0] - 1
+        return min(p[1] for p in pieces), max(p[2] for p in pieces)
 
     def _on_error(self, t_ns: int) -> None:
         """A failed step loses nothing: the result registers hold the conversion until the
         next one, so the next poll collects again."""
 
-    def _collect(self, t_ns: int) -> Bq769x0Sample:
+    def _collect(self, t_ns: int) -> Bq769x0Sample | None:
         assert self.gain_uv is not None and self.offset_mv is not None
         stat = self.regmap.read("SYS_STAT")
+        rising = self._rising_edges()
+        new = bool(stat & CC_READY)
+        if not new and not stat & FAULT_MASK:
+            # nothing since the last step: the next conversion ends after now
+            self._clear_ns = t_ns
+            self._alert_low = True  # SYS_STAT is 0: ALERT is low
+            self._watch_cc(t_ns)
+            return None
+        prev = self.latest if isinstance(self.latest, Bq769x0Sample) else None
         clear = 0
         current = self._current_a
-        if stat & CC_READY:
+        if new:
             raw_cc = self.regmap.read("CC")
             current = self.cc_sign * raw_cc * CC_LSB_V / self.rsense_ohm
             clear |= CC_READY
         v = self.variant
-        vc = self.regmap.read_block("VC1", 2 * v.inputs)
-        bat = self.regmap.read("BAT")
-        ts = self.regmap.read_block("TS1", 2 * v.ts)
+        reread = new or prev is None
+        if reread:
+            vc = self.regmap.read_block("VC1", 2 * v.inputs)
+            bat = self.regmap.read("BAT")
+            ts = self.regmap.read_block("TS1", 2 * v.ts)
         faults = frozenset(k for k, bit in FAULT_BITS.items() if stat & bit)
         clear |= stat & FAULT_MASK
         if clear:
             self.regmap.write("SYS_STAT", clear)
         if stat & DEVICE_XREADY:
-            # internal fault: the chip cleared every CELLBAL bit; flag cleared above first
+            # internal fault: the chip cleared every CELLBAL bit (at the latest since the last
+            # step); flag cleared above first, then balancing re-applied
             self.xready_events += 1
+            since = self._clear_ns
+            if since is not None and (not self._balance_log or self._balance_log[-1][0] < since):
+                self._balance_log.append((since, 0))
             self._write_balance(self.balance_mask)
         ctrl2 = self.regmap.read("SYS_CTRL2")
         chg, dsg = bool(ctrl2 & CHG_ON), bool(ctrl2 & DSG_ON)
@@ -767,23 +948,80 @@ class Bq769x0(Driver):
         for k in faults:
             self.fault_counts[k] += 1
         self._current_a = current
-        self._watch_stuck(bool(stat & CC_READY), vc + ts + bat.to_bytes(2, "big"))
+        if new:
+            edge = None
+            low = self._clear_ns
+            if (rising and self._alert_low and not stat & ~EDGE_SHARING_BITS
+                    and (low is None or rising[0] > low)):
+                edge = rising[0]  # CC_READY raised ALERT: the cycle's end
+            lo, hi = self._bracket(low, t_ns, edge)
+            self._conv_lo, self._conv_hi = lo, hi
+            self.conversions += 1
+            self._watch_cc(t_ns, ready=True)
+            self._watch_frames(vc + ts + bat.to_bytes(2, "big"))
+        else:
+            self._watch_cc(t_ns)
+        self._clear_ns = t_ns
+        self._alert_low = True  # every bit seen was cleared
+        if not reread:
+            assert prev is not None
+            return Bq769x0Sample(
+                t_ns=t_ns, cell_v=prev.cell_v, pack_v=prev.pack_v, current_a=current,
+                temps_c=prev.temps_c, sys_stat=stat, faults=faults, chg_on=chg, dsg_on=dsg,
+                conversion_t_ns=prev.conversion_t_ns, conversion_tol_ns=prev.conversion_tol_ns,
+                new_conversion=False, cell_slots=prev.cell_slots,
+                cell_balancing=prev.cell_balancing, cell_windows_ns=prev.cell_windows_ns)
         gain, off = self.gain_uv, self.offset_mv
         cell_v = tuple(cell_voltage_v(int.from_bytes(vc[2 * (i - 1):2 * i], "big"), gain, off)
                        for i in self.cell_inputs)
         conv = self.temp_model.ntc_c if self.temp_source == "external" else self.temp_model.die_c
         temps = tuple(conv(int.from_bytes(ts[2 * i:2 * i + 2], "big")) for i in range(v.ts))
+        conv_t = tol = None
+        windows = None
+        if new:
+            lo, hi = self._conv_lo, self._conv_hi
+            assert lo is not None and hi is not None
+            conv_t, tol = hi - (hi - lo) // 2, (hi - lo) // 2
+        balancing, windows = self._cell_timing(conv_t)
         return Bq769x0Sample(
             t_ns=t_ns, cell_v=cell_v,
             pack_v=pack_voltage_v(bat, gain, off, self.bat_offset_cells),
             current_a=current, temps_c=temps, sys_stat=stat, faults=faults,
-            chg_on=chg, dsg_on=dsg)
+            chg_on=chg, dsg_on=dsg, conversion_t_ns=conv_t, conversion_tol_ns=tol,
+            new_conversion=new, cell_slots=self.cell_slots, cell_balancing=balancing,
+            cell_windows_ns=windows)
 
-    def _watch_stuck(self, cc_ready: bool, frame: bytes) -> None:
-        self._cc_missing = 0 if cc_ready else self._cc_missing + 1
+    def _cell_timing(self, conv_t: int | None
+                     ) -> tuple[tuple[bool, ...], tuple[tuple[int, int], ...] | None]:
+        """Per cell: its group balancing when its slot began, and its window (absolute)."""
+        if conv_t is None:
+            mask = self.balance_mask
+            return tuple(bool((mask >> (5 * g)) & 0x1F) for g in self.cell_groups), None
+        start = conv_t - ADC_PERIOD_NS
+        bal = []
+        windows = []
+        for s, g in zip(self.cell_slots, self.cell_groups, strict=True):
+            t0 = start + s * ADC_SLOT_NS
+            reduced = bool((self._balance_at(t0) >> (5 * g)) & 0x1F)
+            end = t0 + ADC_SLOT_NS
+            bal.append(reduced)
+            windows.append((end - ADC_SLOT_BALANCING_NS if reduced else t0, end))
+        return tuple(bal), tuple(windows)
+
+    def _watch_cc(self, t_ns: int, ready: bool = False) -> None:
+        """Stuck when CC_READY has not come for ``cc_timeout_polls`` cycles."""
+        if ready or self._cc_wait_from is None:
+            self._cc_wait_from = t_ns
+        self._cc_missing = (t_ns - self._cc_wait_from) // ADC_PERIOD_NS
+        self._set_stuck()
+
+    def _watch_frames(self, frame: bytes) -> None:
         if self.stuck_frames > 0:
             self._same_frames = self._same_frames + 1 if frame == self._last_frame else 0
         self._last_frame = frame
+        self._set_stuck()
+
+    def _set_stuck(self) -> None:
         self.health.stuck = (self._cc_missing >= self.cc_timeout_polls
                              or (self.stuck_frames > 0 and self._same_frames >= self.stuck_frames))
 

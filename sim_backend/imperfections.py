@@ -54,7 +54,10 @@ def _t(name: str, sigma: float, unit: str, source: str, kind: str = "draw") -> T
 #: [ILD-DS] optoNCDT 1700 technical data as quoted in Hindawi ISRN 2012/746865, Table 1;
 #: [ML100-DS] Pepperl+Fuchs ML100-8-H-350-RT/95/103 datasheet; [KTM-DS] SICK KTM-WP11181P
 #: datasheet; [POSITAL-SSI] POSITAL's SSI interface note; [NI-SSI] NI knowledge base
-#: "What is SSI". A datasheet "typ" figure is taken as 1 sigma, a "max" figure as 3 sigma.
+#: "What is SSI"; [BQ-DS] TI SLUSBK2I (BQ76920/30/40); [BQ7690x-DS] TI SLUSE97 (BQ76905),
+#: ADC table; [BQ7694x-DS] TI BQ76942 datasheet, ADC table; [BQ76952-DS] TI SLUSE13B, ADC
+#: table; [E2E-975509] TI E2E thread 975509. A datasheet "typ" figure is taken as 1 sigma,
+#: a "max" figure as 3 sigma.
 #: UNVERIFIED marks a value no stored source confirms (kept as the repo does elsewhere).
 
 #: every term the simulated world knows, with its default magnitude and where it comes from
@@ -120,6 +123,19 @@ TERMS: dict[str, Term] = {t.name: t for t in (
        "object temperature is computed against the die, so it carries the same offset"),
     _t("temperature.lm75a_offset_c", 2.0 / 3.0, "degC",
        "LM75A accuracy +/-2 degC max, -25..100 degC [LM75-DS] as 3 sigma"),
+    # ---- BQ769x0 cell monitors (sim_backend/models/bq769x0.py)
+    _t("bq769x0.cell_offset_v", 1.0e-3, "V",
+       "per-input static offset left after the factory trim (each input is trimmed, the "
+       "chip reports one GAIN and one OFFSET [BQ-DS s8.3.1.1.2]); no stored source splits "
+       "the ADC error into a shared and a per-input part: UNVERIFIED. A bound: the 14 cells "
+       "of one chip on a charged pack read 4.072..4.083 V, their own spread included "
+       "[E2E-975509]"),
+    _t("bq769x0.cell_offset_drift_v_per_c", 16e-6, "V/degC",
+       "per-input offset drift with the die temperature (from 25 degC, UNVERIFIED): the "
+       "BQ76940 states none; the sibling BQ76905 gives +/-0.26 LSB/degC max (16-bit, "
+       "-20..65 degC) [BQ7690x-DS], taken as 3 sigma at ~185 uV per 16-bit LSB (the "
+       "BQ76942's cell gain, 5406 LSB/V typ [BQ7694x-DS]): UNVERIFIED for this part. The "
+       "BQ76952's post-calibration 0.004..0.07 LSB/degC [BQ76952-DS] is the smaller bound"),
     _t("gap.noise_mm", 0.00375, "mm",
        "optoNCDT 1700 resolution: 1.5 um on the ILD1700-20 at 2.5 kHz without averaging "
        "[ILD-DS], 0.0075 % FSO, applied to the ILD1700-50's 50 mm (its own figure, 3 um as "

@@ -8,9 +8,19 @@ from __future__ import annotations
 
 from typing import Any
 
-from hal.i2c import I2cDevice
+from hal.i2c import I2cBus, I2cDevice
 from sim_backend.buses import SimAdcChannel, SimGpioLine, SimI2cBus, SimSerialPort, SimSpiDevice
 from sim_backend.device_model import DeviceModel
+
+
+class I2cDeviceWithAlert(I2cDevice):
+    """An I2C device whose interrupt (ALERT) pin the board wires to a host GPIO: the handle
+    also carries that line (``alert_line``, timestamped edges), which a driver that knows the
+    pin reads. Only the sim builds it so far: the board files cannot name the line yet."""
+
+    def __init__(self, bus: I2cBus, addr: int, alert_line: SimGpioLine) -> None:
+        super().__init__(bus, addr)
+        self.alert_line = alert_line
 
 
 def mount(model: DeviceModel, interface: str, *, clock_now: Any = None,
@@ -21,16 +31,24 @@ def mount(model: DeviceModel, interface: str, *, clock_now: Any = None,
           gpio_names: list[str] | None = None) -> Any:
     """Attach ``model`` and return what the driver constructor takes as its handle.
 
-    i2c: an ``I2cDevice``; spi: a ``SimSpiDevice``; serial: a ``SimSerialPort`` the model
-    emits into (``model.connect_serial``); adc: a ``SimAdcChannel`` sampling
-    ``model.adc_voltage()``; gpio: a list of ``SimGpioLine`` the model drives
-    (``model.connect_gpio``).
+    i2c: an ``I2cDevice``, or an ``I2cDeviceWithAlert`` when the model says the board wires
+    its ALERT pin (``model.alert_wired``): a ``SimGpioLine`` the model drives
+    (``model.connect_alert``), on ``clock_now`` (default the model's world time); spi: a
+    ``SimSpiDevice``; serial: a ``SimSerialPort`` the model emits into
+    (``model.connect_serial``); adc: a ``SimAdcChannel`` sampling ``model.adc_voltage()``;
+    gpio: a list of ``SimGpioLine`` the model drives (``model.connect_gpio``).
     """
     if interface == "i2c":
         bus = i2c_bus if i2c_bus is not None else SimI2cBus(f"i2c-{model.name}")
         if address is None:
             raise ValueError(f"{model.name}: i2c mount needs an address")
         bus.attach(address, model)  # type: ignore[arg-type]
+        if getattr(model, "alert_wired", False):
+            line = SimGpioLine(f"{model.name}.alert")
+            world = model.world
+            line.now_ns = clock_now if clock_now is not None else (lambda: world.t_ns)
+            model.connect_alert(line)  # type: ignore[attr-defined]
+            return I2cDeviceWithAlert(bus, address, line)
         return I2cDevice(bus, address)
     if interface == "spi":
         return SimSpiDevice(spi_name or f"spi-{model.name}", model,  # type: ignore[arg-type]

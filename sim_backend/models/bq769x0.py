@@ -14,13 +14,37 @@ marked, all params):
   (``NackError``) and that byte and the rest of the write are dropped; bytes before it are
   already written (the chip handles a block write byte by byte) [E2E-1100450, inferred].
   A data byte without its CRC (odd write payload) raises ``UnexpectedAccess`` (a driver bug).
-- ADC: with ADC_EN set, every 250 ms all VCx, BAT and TSx are converted from the cell
-  source at that time; reads in between return the previous conversion. ``adc_en_at_boot``
-  (True, UNVERIFIED) sets ADC_EN at power-up/reset as the datasheet's NORMAL-mode entry does.
+- Scheduler: one 250 ms cycle grid per chip, its boundaries at boot (or reset) + the phase
+  + k x 250 ms; the phase (param ``adc_phase_ns``, default drawn from the model's seeded rng
+  in [0, 250 ms)) stands for the chip's power-up instant against the host's clock, so no two
+  chips of a pod convert in step. The first cycle starts at boot + phase; ADC_EN or CC_EN
+  set later starts at the next cycle boundary (UNVERIFIED: one timebase for both).
+- ADC [BQ-DS §8.3.1.1.2]: with ADC_EN set, each input is converted over its own window of
+  every cycle: slot s = (VC input - 1) mod 5 occupies [s x 50 ms, (s + 1) x 50 ms) of the
+  cycle, the groups of 5 in parallel (the slot order is UNVERIFIED). A reading is the mean of
+  the input's voltage over its window (the cell source is read at each world advance and
+  its value held back to the previous advance, as the coulomb counter does; the integral is
+  taken against the cycle's first value, so a constant input reads back bit-exactly); all VCx,
+  BAT (the sum of the cell means) and TSx (at the cycle end) update at the cycle end. An
+  input whose group of 5 has a CELLBAL bit set when its slot starts is measured over 12.5
+  ms at the end of its slot instead (the placement is UNVERIFIED), with noise x
+  sqrt(50/12.5) (a quarter of the samples in the decimation). Reads in between return the
+  previous conversion. ``adc_en_at_boot`` (True, UNVERIFIED) sets ADC_EN at power-up/reset
+  as the datasheet's NORMAL-mode entry does.
+- Cell noise and offsets: ``CELL_ADC_NOISE_V`` (below) per 50 ms reading; a static offset
+  per input and a drift with the die temperature per input, the imperfection terms
+  ``bq769x0.cell_offset_v`` and ``bq769x0.cell_offset_drift_v_per_c``
+  (sim_backend/imperfections.py; 0 with ``noise_scale`` 0: the ideal chip).
 - Coulomb counter: with CC_EN (or one CC_ONESHOT) the sense voltage I x ``rsense_ohm`` is
-  integrated over 250 ms windows; at the end of each the mean, in 8.44 uV LSBs times
+  integrated over 250 ms windows that are the ADC's cycles (UNVERIFIED: the datasheet says
+  one CC reading per 250 ms, not that it shares the cell ADC's cycle); an enable mid-cycle
+  starts at the next boundary. At the end of each the mean, in 8.44 uV LSBs times
   ``cc_sign`` (-1: discharge reads negative, UNVERIFIED), goes to CC_HI/LO and CC_READY is
-  set. The current is taken piecewise constant between world advances.
+  set, so CC_READY (and ALERT) rises at every cycle end while CC_EN is on. The current is
+  taken piecewise constant between world advances.
+- ALERT: high while any SYS_STAT bit is set. With param ``alert_gpio`` (the board wires the
+  pin to a host GPIO) ``sim_backend.mounting.mount`` connects a ``SimGpioLine`` that this
+  model drives with every change at its true time (a cycle end, a trip, the host's clear).
 - Protection: OV/UV are compared on the ADC codes at each conversion against the 14-bit
   thresholds 10-OV_T-1000 / 01-UV_T-0000 and trip after OV_DELAY/UV_DELAY (0 with DELAY_DIS):
   OV sets SYS_STAT.OV and clears CHG_ON, UV sets UV and clears DSG_ON. Inputs below
@@ -54,6 +78,7 @@ BAT pin sees; default the sum of the cells), ``current_a`` (+ = discharge), ``ts
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from typing import ClassVar, Protocol, runtime_checkable
 
@@ -105,6 +130,7 @@ from chips.bq769x0 import (
 from hal.errors import NackError
 from hal.i2c import I2cMsg
 from hal.regmap import crc8
+from sim_backend.buses import SimGpioLine
 from sim_backend.device_model import (
     ContractSpec,
     RegDef,
@@ -115,6 +141,20 @@ from sim_backend.world import World
 
 #: crc8([b]) for every byte (the table ``crc8`` itself walks: poly 0x07, init 0)
 _CRC8 = tuple(crc8([b]) for b in range(256))
+
+#: The one cell-ADC noise figure (1 sigma, V) of a reading over the full 50 ms window, for
+#: the model (param ``cell_noise_v`` overrides it) and the cell-fault bench (nothing else
+#: imports it). The BQ769x0 datasheet (SLUSBK2I) states no noise figure. Taken: 1 LSB of the
+#: 14-bit ADC (382 uV nominal, [BQ-DS §8.3.1.1.2]), reading the sibling BQ7690x datasheets'
+#: definition of effective resolution, "the data exhibits 1-sigma variation with +/-1 LSB"
+#: (SLUSE97, BQ76905), as the 14-bit code being this part's effective resolution:
+#: UNVERIFIED (an inference, not a stated figure).
+CELL_ADC_NOISE_V = chip.VC_LSB_NOMINAL_V
+#: noise factor of a reading over the reduced (balancing) window: sqrt(50 ms / 12.5 ms)
+_REDUCED_NOISE = math.sqrt(chip.ADC_SLOT_NS / chip.ADC_SLOT_BALANCING_NS)
+#: die temperature at which the per-input offset drift is 0 (the trim temperature is not
+#: stated: UNVERIFIED)
+_DRIFT_REF_C = 25.0
 
 
 @runtime_checkable
@@ -279,11 +319,19 @@ class Bq769x0Model(RegisterFileModel):
     Params: ``variant`` (base class only), ``cells``, ``cell_inputs``, ``cell_source``,
     ``crc`` (True), ``gain_uv`` (380) / ``offset_mv`` (-20) or raw ``adcgain1``,
     ``adcoffset``, ``adcgain2``; ``rsense_ohm`` (0.001), ``cc_sign`` (-1),
-    ``bat_offset_cells`` (cells), noise ``cell_noise_v`` (0.3 mV), ``cc_noise_counts`` (1),
-    ``ts_noise_counts`` (1), residual trim bias ``gain_error_uv`` / ``offset_error_mv`` (0;
-    both scaled by ``noise_scale``), ``balance_current_a`` (0.05), ``uv_ignore_below_v``
-    (0.5), ``adc_en_at_boot``, ``fet_lockout``, ``xready_opens_fets``, TS params of
-    ``TsEncoder``, ``cc_lsb_v``, ``die_source`` (world.env field, "power_board_temp_c").
+    ``bat_offset_cells`` (cells), ``adc_phase_ns`` (None: drawn), noise ``cell_noise_v``
+    (``CELL_ADC_NOISE_V``), ``cc_noise_counts`` (1), ``ts_noise_counts`` (1), residual trim
+    bias ``gain_error_uv`` / ``offset_error_mv`` (0; both scaled by ``noise_scale``), the
+    per-input offset terms' sigmas ``cell_offset_v`` / ``cell_offset_drift_v_per_c`` (None:
+    the imperfection table's), ``balance_current_a`` (0.05), ``uv_ignore_below_v`` (0.5),
+    ``adc_en_at_boot``, ``fet_lockout``, ``xready_opens_fets``, ``alert_gpio`` (False), TS
+    params of ``TsEncoder``, ``cc_lsb_v``, ``die_source`` (world.env field,
+    "power_board_temp_c").
+
+    Truth for tests: ``adc_phase_ns``, ``cycle_origin_ns`` (the first cycle start after the
+    last boot), ``last_conversion_ns`` and ``conversion_times`` (cycle ends that converted),
+    ``last_means_v`` (the window means of the cells in use), ``last_windows_ns`` (each cell's
+    window, absolute) and ``last_reduced`` (per input: measured over 12.5 ms).
     """
 
     VARIANT: ClassVar[str] = ""
@@ -311,30 +359,49 @@ class Bq769x0Model(RegisterFileModel):
         if len(self.cell_inputs) != self.cells:
             raise ValueError(f"{name}: cell_inputs {self.cell_inputs} != {self.cells} cells")
         self._fixed = FixedCells(self.cells, 3.3, n_temps=v.ts)
+        self._cells_shape = (self.cells,)
         self._state_ready = False
-        self._conv_noise_key: tuple | None = None
-        self._conv_noise_sig = np.zeros(0)
+        self._alert_line: SimGpioLine | None = None
         super().__init__(world, name, p)
         q = self.params
+        # the phase first: the model's stream is seeded per name, so the same seed gives the
+        # same phase whatever the params
+        phase = q.get("adc_phase_ns")
+        self.adc_phase_ns = (int(self.rng.integers(0, ADC_PERIOD_NS)) if phase is None
+                             else int(phase) % ADC_PERIOD_NS)
         self.crc = bool(q.get("crc", True))
         self.rsense_ohm = float(q.get("rsense_ohm", 0.001))
         self.cc_sign = -1 if int(q.get("cc_sign", -1)) < 0 else 1
         self.bat_offset_cells = int(q.get("bat_offset_cells", self.cells))
-        self.cell_noise_v = float(q.get("cell_noise_v", 0.0003))
+        self.cell_noise_v = float(q.get("cell_noise_v", CELL_ADC_NOISE_V))
         self.cc_noise_counts = float(q.get("cc_noise_counts", 1.0))
         self.ts_noise_counts = float(q.get("ts_noise_counts", 1.0))
         self.true_gain_uv = self.gain_uv + float(q.get("gain_error_uv", 0.0)) * self.noise_scale
         self.true_offset_mv = (self.offset_mv
                                + float(q.get("offset_error_mv", 0.0)) * self.noise_scale)
+        # per-input trim residual and its drift with the die temperature: one draw per input
+        # of this unit (0 on the ideal chip)
+        base_off = q.get("cell_offset_v")
+        base_drift = q.get("cell_offset_drift_v_per_c")
+        self.cell_offset_v = np.asarray(self.imperfection_draw(
+            "bq769x0.cell_offset_v", v.inputs,
+            None if base_off is None else float(base_off)), dtype=float)
+        self.cell_offset_drift_v_per_c = np.asarray(self.imperfection_draw(
+            "bq769x0.cell_offset_drift_v_per_c", v.inputs,
+            None if base_drift is None else float(base_drift)), dtype=float)
+        self._has_offsets = bool(self.cell_offset_v.any() or self.cell_offset_drift_v_per_c.any())
         self.balance_current_a = float(q.get("balance_current_a", 0.05))
         self.uv_ignore_below_v = float(q.get("uv_ignore_below_v", 0.5))
+        self._uv_floor = self._adc14(self.uv_ignore_below_v)
         self.fet_lockout = bool(q.get("fet_lockout", True))
         self.xready_opens_fets = bool(q.get("xready_opens_fets", False))
+        self.alert_wired = bool(q.get("alert_gpio", False))
         self.ts_encoder = TsEncoder(q)
         #: the CC LSB this chip uses (a fact; a param only so a test can make it disagree)
         self.cc_lsb_v = float(q.get("cc_lsb_v", chip.CC_LSB_V))
         self.die_source = str(q.get("die_source", "power_board_temp_c"))
         self.source_name = q.get("cell_source")
+        self._source: CellSource | None = None
         self.crc_storm_p = 0.0
         self.crc_rejects = 0
         self.conversions = 0
@@ -343,9 +410,39 @@ class Bq769x0Model(RegisterFileModel):
         self.shipped = False
         self._frozen = False
         self._last_ns = self.t_ns
+        self._init_windows()
+        self.last_conversion_ns: int | None = None
+        self.conversion_times: deque[int] = deque(maxlen=4096)
+        self.last_means_v: list[float] = [0.0] * self.cells
+        self._sig_key: tuple | None = None
+        self._sig = np.zeros(0)
+        self._offs: list[float] = []
+        self._offs_die = math.nan
+        self._last_windows: tuple[int, np.ndarray] | None = None
+        self.last_reduced = np.zeros(v.inputs, dtype=bool)
         self._state_ready = True
         self._reset_state()
         world.on_advance(self._advance)
+
+    def _init_windows(self) -> None:
+        """The fixed part of the slot windows: per input its slot's start and end within the
+        cycle and the start of the reduced window; the cells' input indices."""
+        v = self.variant
+        slot_ns = chip.ADC_SLOT_NS
+        per_input = np.arange(v.inputs)
+        slot = per_input % chip.ADC_SLOTS
+        self._group_of_input = per_input // chip.CELLS_PER_GROUP
+        self._slot_start_in = (slot * slot_ns).astype(float)
+        self._hi_in = ((slot + 1) * slot_ns).astype(float)
+        self._lo_red_in = self._hi_in - chip.ADC_SLOT_BALANCING_NS
+        self._cell_idx = np.array([i - 1 for i in self.cell_inputs], dtype=int)
+        self._hi_c = self._hi_in[self._cell_idx].copy()
+        self._lo_full_c = self._slot_start_in[self._cell_idx].copy()
+        self._slot_c = [int(x) for x in (self._cell_idx % chip.ADC_SLOTS)]
+        self._wlen_full = (self._hi_c - self._lo_full_c).tolist()
+        self._cell_idx_l = self._cell_idx.tolist()
+        self._slot_cells_full = self._slot_table(self._lo_full_c)
+        self._no_reduced = np.zeros(v.inputs, dtype=bool)
 
     # state ---------------------------------------------------------------------------------
     def reset_registers(self) -> None:
@@ -354,23 +451,45 @@ class Bq769x0Model(RegisterFileModel):
             self._reset_state()
 
     def _reset_state(self) -> None:
-        self._adc_next: int | None = (self.t_ns + ADC_PERIOD_NS
-                                      if self.regs[SYS_CTRL1] & ADC_EN else None)
+        t = self.t_ns
+        #: the first cycle boundary after this boot; the grid is this + k x 250 ms
+        self.cycle_origin_ns = t + self.adc_phase_ns
+        self._next_b = self.cycle_origin_ns
+        self._cyc_start = self.cycle_origin_ns - ADC_PERIOD_NS  # no cycle has started yet
+        self._adc_on = bool(self.regs[SYS_CTRL1] & ADC_EN)
+        self._adc_cycle = False  # the cycle in progress is being converted
+        self._start_windows()
+        self._cc_from: int | None = None
         self._cc_next: int | None = None
         self._cc_acc_vs = 0.0
         self._since: dict[str, int | None] = {"OV": None, "UV": None, "OCD": None, "SCD": None}
         self._shut_seq: list[int] = []
         self._push_balance()
+        self._update_alert(t)
 
     @property
     def source(self) -> CellSource:
+        src = self._source
+        if src is not None:
+            return src
         if self.source_name:
             try:
-                return self.world.parts[str(self.source_name)]  # type: ignore[return-value]
+                src = self.world.parts[str(self.source_name)]  # type: ignore[assignment]
             except KeyError:
                 raise KeyError(f"{self.name}: cell_source {self.source_name!r} is not in "
                                f"world.parts (have {sorted(self.world.parts)})") from None
+            self._source = src
+            return src  # type: ignore[return-value]
         return self._fixed
+
+    @property
+    def last_windows_ns(self) -> list[tuple[int, int]]:
+        """Each cell's window (start, end) ns of the last conversion."""
+        if self._last_windows is None:
+            return []
+        cs, lo = self._last_windows
+        return [(cs + int(a), cs + int(b)) for a, b in zip(lo.tolist(), self._hi_c.tolist(),
+                                                           strict=True)]
 
     @property
     def fixed(self) -> FixedCells:
@@ -390,6 +509,17 @@ class Bq769x0Model(RegisterFileModel):
         """Level of the ALERT pin: high while any SYS_STAT bit is set."""
         return self.regs[SYS_STAT] != 0
 
+    def connect_alert(self, line: SimGpioLine) -> None:
+        """Drive ``line`` with the ALERT level from now on (``mount`` does this when the
+        board wires the pin, param ``alert_gpio``)."""
+        self._alert_line = line
+        self._update_alert(self.t_ns)
+
+    def _update_alert(self, t_ns: int) -> None:
+        line = self._alert_line
+        if line is not None:
+            line.drive(t_ns, self.regs[SYS_STAT] != 0)
+
     @property
     def balance_mask(self) -> int:
         m = 0
@@ -405,6 +535,7 @@ class Bq769x0Model(RegisterFileModel):
             self._clear_balance()
             if self.xready_opens_fets:
                 self.regs[SYS_CTRL2] &= ~(CHG_ON | DSG_ON)
+            self._update_alert(self.t_ns)
         elif kind == "crc_storm":
             self.crc_storm_p = float(params.get("p", 0.3))  # type: ignore[arg-type]
         else:
@@ -420,44 +551,137 @@ class Bq769x0Model(RegisterFileModel):
 
     # time ----------------------------------------------------------------------------------
     def _advance(self, t_ns: int) -> None:
-        """Run the scheduler, the coulomb counter and the current comparators up to t_ns."""
+        """Run the scheduler (the slot windows, conversions, coulomb counter) and the current
+        comparators up to t_ns. The source's values at t_ns hold over (last, t_ns]."""
         last = self._last_ns
         if t_ns <= last:
             return
         if self._frozen or self.shipped:
             self._last_ns = t_ns
             return
-        sense_v = self.truth("current_a", float(self.source.current_a())) * self.rsense_ohm
-        adc, cc = self._adc_next, self._cc_next
-        if (adc is None or adc > t_ns) and (cc is None or cc > t_ns):
-            # nothing due (the common case): only the coulomb counter and the comparators
-            if cc is not None:
-                self._cc_acc_vs += sense_v * (t_ns - last) * 1e-9
+        src = self._source if self._source is not None else self.source
+        current = float(src.current_a())
+        if self.overrides:
+            current = self.truth("current_a", current)
+        sense_v = current * self.rsense_ohm
+        cells = self._cell_truth() if self._adc_on else None
+        nb = self._next_b
+        if nb > t_ns:
+            # no cycle boundary due (the common case): one more segment, the CC, the
+            # comparators (inlined: this runs at every world advance of every chip)
+            if self._adc_cycle:
+                self._integrate_cells(last, t_ns, cells)  # type: ignore[arg-type]
+            if self._cc_next is not None:
+                start = self._cc_from
+                a = start if start is not None and start > last else last
+                if t_ns > a:
+                    self._cc_acc_vs += sense_v * (t_ns - a) * 1e-9
             self._check_current(t_ns, sense_v)
             self._last_ns = t_ns
             return
-        t0 = last
-        while True:
-            due = [x for x in (self._adc_next, self._cc_next) if x is not None and x <= t_ns]
-            if not due:
-                break
-            ev = min(due)
-            self._integrate(t0, ev, sense_v)
-            t0 = ev
-            if self._cc_next == ev:
-                self._finish_cc()
-            if self._adc_next == ev:
-                self._convert(ev)
-                self._adc_next = ev + ADC_PERIOD_NS
-        self._integrate(t0, t_ns, sense_v)
+        a = last
+        while nb <= t_ns:
+            if self._adc_cycle:
+                self._integrate_cells(a, nb, cells)  # type: ignore[arg-type]
+            if self._cc_next is not None:
+                self._integrate_cc(a, nb, sense_v)
+            self._next_b = nb + ADC_PERIOD_NS
+            self._boundary(nb)
+            a = nb
+            nb = self._next_b
+        if self._adc_cycle:
+            self._integrate_cells(a, t_ns, cells)  # type: ignore[arg-type]
+        if self._cc_next is not None:
+            self._integrate_cc(a, t_ns, sense_v)
         self._check_current(t_ns, sense_v)
         self._last_ns = t_ns
 
-    def _integrate(self, a: int, b: int, sense_v: float) -> None:
-        if self._cc_next is not None and b > a:
+    def _boundary(self, b_ns: int) -> None:
+        """A cycle ends and the next starts at ``b_ns``: convert, finish the CC reading."""
+        if self._adc_cycle:
+            self._convert(b_ns)
+        if self._cc_next == b_ns:
+            self._finish_cc(b_ns)
+        self._cyc_start = b_ns
+        self._adc_cycle = self._adc_on
+        if self._adc_cycle:
+            self._start_windows()
+        self._update_alert(b_ns)
+
+    def _slot_table(self, lo_c: np.ndarray) -> list[list[tuple[int, int, int]]]:
+        """Per slot, its cells as (cell index, window start, window end), ns into the cycle."""
+        table: list[list[tuple[int, int, int]]] = [[] for _ in range(chip.ADC_SLOTS)]
+        for i, (lo, hi) in enumerate(zip(lo_c.tolist(), self._hi_c.tolist(), strict=True)):
+            table[self._slot_c[i]].append((i, int(lo), int(hi)))
+        return table
+
+    def _start_windows(self) -> None:
+        """A new cycle: nothing integrated yet, every input's window decided afresh."""
+        #: the cycle's first cell voltages (the means are accumulated against them) and per
+        #: cell the integral of (v - first) over its window so far (V ns)
+        self._first: list[float] | None = None
+        self._acc = [0.0] * self.cells
+        self._reduced_in = self._no_reduced
+        self._lo_c = self._lo_full_c
+        self._slot_cells = self._slot_cells_full
+        if self._adc_cycle:
+            self._decide_windows(0.0)
+
+    def _decide_windows(self, from_rel: float) -> None:
+        """The window of each input whose slot starts at or after ``from_rel`` (ns into the
+        cycle): the reduced 12.5 ms one while its group of 5 has a CELLBAL bit set. Inputs
+        whose slot has begun keep theirs."""
+        mask = self.balance_mask
+        if not mask and self._reduced_in is self._no_reduced:
+            return  # nothing balancing now or before in this cycle: the full windows stand
+        bal = np.array([(mask >> (5 * g)) & 0x1F != 0 for g in range(self.variant.groups)])
+        undecided = self._slot_start_in >= from_rel
+        self._reduced_in = np.where(undecided, bal[self._group_of_input], self._reduced_in)
+        red_c = self._reduced_in[self._cell_idx]
+        self._lo_c = np.where(red_c, self._lo_red_in[self._cell_idx], self._lo_full_c)
+        self._slot_cells = self._slot_table(self._lo_c)
+
+    def _integrate_cells(self, a: int, b: int, vals: list[float]) -> None:
+        """The cells held ``cells`` over (a, b]: add (v - first) x overlap to each cell whose
+        window (a, b] overlaps. Only the slots the interval touches are visited (one, mostly:
+        an advance is far shorter than a slot), in plain floats: cheaper at this size than
+        any array operation, and exact (a constant input adds 0.0)."""
+        cs = self._cyc_start
+        ra, rb = a - cs, b - cs
+        first = self._first
+        if first is None:
+            first = self._first = vals
+        slot_ns = chip.ADC_SLOT_NS
+        s0 = ra // slot_ns
+        s1 = (rb - 1) // slot_ns
+        if s1 >= chip.ADC_SLOTS:
+            s1 = chip.ADC_SLOTS - 1
+        acc = self._acc
+        table = self._slot_cells
+        for s in range(s0 if s0 > 0 else 0, s1 + 1):
+            for i, lo, hi in table[s]:
+                ov = (rb if rb < hi else hi) - (ra if ra > lo else lo)
+                if ov > 0:
+                    acc[i] += (vals[i] - first[i]) * ov
+
+    def _window_means(self) -> list[float]:
+        """Each cell's mean over its window: first + integral of (v - first) / window, so a
+        constant input gives back exactly its own value."""
+        first = self._first
+        if first is None:  # no time passed in the cycle (cannot happen on the grid)
+            return self._cell_truth()
+        wlen = self._wlen_full if self._lo_c is self._lo_full_c else \
+            (self._hi_c - self._lo_c).tolist()
+        return [f + a / w for f, a, w in zip(first, self._acc, wlen, strict=True)]
+
+    def _integrate_cc(self, a: int, b: int, sense_v: float) -> None:
+        start = self._cc_from
+        if start is not None and start > a:
+            a = start
+        if b > a:
             self._cc_acc_vs += sense_v * (b - a) * 1e-9
 
-    def _finish_cc(self) -> None:
+    def _finish_cc(self, t_ns: int) -> None:
         mean_v = self._cc_acc_vs / (ADC_PERIOD_NS * 1e-9)
         counts = round(self.cc_sign * mean_v / self.cc_lsb_v + self.noise(self.cc_noise_counts))
         counts = max(-32768, min(32767, counts))
@@ -465,77 +689,86 @@ class Bq769x0Model(RegisterFileModel):
         self.regs[SYS_STAT] |= CC_READY
         self.cc_readings += 1
         self._cc_acc_vs = 0.0
-        assert self._cc_next is not None
         if self.regs[SYS_CTRL2] & CC_EN:
-            self._cc_next += ADC_PERIOD_NS
+            self._cc_from = t_ns
+            self._cc_next = t_ns + ADC_PERIOD_NS
         else:  # one-shot reading done
             self.regs[SYS_CTRL2] &= ~CC_ONESHOT
+            self._cc_from = None
             self._cc_next = None
 
-    def _cell_truth(self) -> np.ndarray:
-        cells = np.asarray(self.source.cell_voltages_v(), dtype=float).copy()
-        if cells.shape != (self.cells,):
-            raise ValueError(f"{self.name}: cell source gave {cells.shape}, want {self.cells}")
+    def _cell_truth(self) -> list[float]:
+        """The cells now, as plain floats (the backdoor's ``cellN_v`` over the source's)."""
+        src = self._source if self._source is not None else self.source
+        cells = src.cell_voltages_v()
+        vals = cells.tolist() if isinstance(cells, np.ndarray) else [float(x) for x in cells]
+        if len(vals) != self.cells or (vals and isinstance(vals[0], list)):
+            raise ValueError(f"{self.name}: cell source gave {np.shape(cells)}, want "
+                             f"{self._cells_shape}")
         if self.overrides:
-            for i in range(self.cells):
-                cells[i] = self.truth(f"cell{i + 1}_v", cells[i])
-        return cells
+            truth = self.truth
+            vals = [truth(f"cell{i + 1}_v", x) for i, x in enumerate(vals)]
+        return vals
 
     def _adc14(self, volts: float) -> int:
         counts = round((volts * 1e6 - self.true_offset_mv * 1e3) / self.true_gain_uv)
         return max(0, min(VC_MASK, counts))
 
-    def _conversion_noise(self, n_cells: int, n_ts: int) -> tuple[list[float], list[float]]:
-        """Noise of one conversion: ``n_cells`` cell-input draws then ``n_ts`` TS draws, in
-        one vectorised call (the same numbers as the scalar ``noise`` calls in that order)."""
+    def _conversion_noise(self, reduced: np.ndarray) -> tuple[list[float], list[float]]:
+        """Noise of one conversion in one vectorised draw: one N(0, 1) per cell input (times
+        ``cell_noise_v``, x sqrt(50/12.5) where ``reduced``) then one per TS input (times
+        ``ts_noise_counts``), all times ``noise_scale``; no draw on the ideal chip."""
+        v = self.variant
         scale = self.noise_scale
-        cell_s = self.cell_noise_v * scale
-        ts_s = self.ts_noise_counts * scale
         if scale == 0.0:
-            return [0.0] * n_cells, [0.0] * n_ts
-        key = (n_cells, n_ts, cell_s, ts_s)
-        if key != self._conv_noise_key:
-            sig = ([cell_s] * n_cells if self.cell_noise_v != 0.0 else []) + (
-                [ts_s] * n_ts if self.ts_noise_counts != 0.0 else [])
-            self._conv_noise_key = key
-            self._conv_noise_sig = np.array(sig, dtype=float)
-        sig = self._conv_noise_sig
-        # scale * N(0, 1): what ``Generator.normal(0, scale)`` computes, bit for bit
-        z = (self.rng.standard_normal(len(sig)) * sig).tolist() if len(sig) else []
-        if self.cell_noise_v != 0.0:
-            cell_n, ts_n = z[:n_cells], z[n_cells:]
-        else:
-            cell_n, ts_n = [0.0] * n_cells, z
-        if self.ts_noise_counts == 0.0:
-            ts_n = [0.0] * n_ts
-        return cell_n, ts_n
+            return [0.0] * v.inputs, [0.0] * v.ts
+        key = (reduced is self._no_reduced, self.cell_noise_v, self.ts_noise_counts, scale)
+        if key != self._sig_key or not key[0]:
+            cell = np.where(reduced, self.cell_noise_v * _REDUCED_NOISE, self.cell_noise_v)
+            self._sig = np.concatenate([cell * scale,
+                                        np.full(v.ts, self.ts_noise_counts * scale)])
+            self._sig_key = key
+        z = (self.rng.standard_normal(v.inputs + v.ts) * self._sig).tolist()
+        return z[:v.inputs], z[v.inputs:]
 
     def _convert(self, t_conv: int) -> None:
+        """The cycle ending at ``t_conv``: every input's window mean, encoded."""
         v = self.variant
         regs = self.regs
-        cells = self._cell_truth()
-        inputs = [0.0] * v.inputs
-        cell_list = cells.tolist()
-        for k, inp in enumerate(self.cell_inputs):
-            inputs[inp - 1] = cell_list[k]
-        cell_noise, ts_noise = self._conversion_noise(v.inputs, v.ts)
-        codes = []
+        means = self._window_means()
+        reduced = self._reduced_in
+        cell_noise, ts_noise = self._conversion_noise(reduced)
+        volts = [0.0] * v.inputs  # shorted inputs read 0 V
+        for k, i in enumerate(self._cell_idx_l):
+            volts[i] = means[k]
+        die = self.truth("die_c", float(getattr(self.world.env, self.die_source)))
+        offs = None
+        if self._has_offsets:
+            if die != self._offs_die:  # offset + drift at this die temperature (cached)
+                self._offs = (self.cell_offset_v
+                              + self.cell_offset_drift_v_per_c * (die - _DRIFT_REF_C)).tolist()
+                self._offs_die = die
+            offs = self._offs
+        # the 14-bit code: ADC = (V - OFFSET) / GAIN, rounded, clipped to the range
         off_uv = self.true_offset_mv * 1e3
         gain = self.true_gain_uv
+        codes = []
         for i in range(v.inputs):
-            code = round(((inputs[i] + cell_noise[i]) * 1e6 - off_uv) / gain)
+            x = volts[i] + cell_noise[i]
+            if offs is not None:
+                x += offs[i]
+            code = round((x * 1e6 - off_uv) / gain)
             code = 0 if code < 0 else VC_MASK if code > VC_MASK else code
             codes.append(code)
             regs[VC1_HI + 2 * i] = code >> 8
             regs[VC1_HI + 2 * i + 1] = code & 0xFF
-        pack = self.truth("pack_v", float(cells.sum()))
+        pack = self.truth("pack_v", math.fsum(means))
         bat = round((pack * 1e6 - self.bat_offset_cells * self.true_offset_mv * 1e3)
                     / (chip.BAT_GAIN_FACTOR * self.true_gain_uv))
         bat = max(0, min(chip.BAT_MASK, bat))
         regs[BAT_HI], regs[BAT_HI + 1] = bat >> 8, bat & 0xFF
         external = bool(regs[SYS_CTRL1] & TEMP_SEL)
         temps = np.asarray(self.source.temperatures_c(), dtype=float) if external else None
-        die = self.truth("die_c", float(getattr(self.world.env, self.die_source)))
         for i in range(v.ts):
             if temps is not None:
                 world_t = float(temps[i]) if i < len(temps) else 25.0
@@ -545,11 +778,16 @@ class Bq769x0Model(RegisterFileModel):
             code = max(0, min(chip.TS_MASK, code + round(ts_noise[i])))
             regs[TS1_HI + 2 * i], regs[TS1_HI + 2 * i + 1] = code >> 8, code & 0xFF
         self.conversions += 1
+        self.last_conversion_ns = t_conv
+        self.conversion_times.append(t_conv)
+        self.last_means_v = means
+        self.last_reduced = reduced
+        self._last_windows = (self._cyc_start, self._lo_c)
         # OV / UV on the ADC codes of the inputs in use [trip encodings: TI E2E 838739, LibreSolar]
         used = [codes[i - 1] for i in self.cell_inputs]
         ov_thr = chip.OV_TRIP_BASE | (regs[OV_TRIP] << chip.TRIP_SHIFT)
         uv_thr = chip.UV_TRIP_BASE | (regs[UV_TRIP] << chip.TRIP_SHIFT)
-        uv_floor = self._adc14(self.uv_ignore_below_v)
+        uv_floor = self._uv_floor
         nodelay = bool(regs[SYS_CTRL2] & DELAY_DIS)
         p3 = regs[PROTECT3]
         self._timed("OV", any(c > ov_thr for c in used), t_conv,
@@ -593,12 +831,19 @@ class Bq769x0Model(RegisterFileModel):
             self.regs[SYS_CTRL2] &= ~fet_bit
             self._since[key] = None
             self.trips.append((t_ns, key))
+            self._update_alert(t_ns)
 
     # balancing -----------------------------------------------------------------------------
     def _clear_balance(self) -> None:
         for g in range(self.variant.groups):
             self.regs[CELLBAL1 + g] = 0
         self._push_balance()
+        self._balance_changed()
+
+    def _balance_changed(self) -> None:
+        """CELLBAL changed: the inputs whose slot has not begun take their window anew."""
+        if self._adc_cycle:
+            self._decide_windows(float(self.t_ns - self._cyc_start))
 
     def _push_balance(self) -> None:
         if self.source_name and str(self.source_name) not in self.world.parts:
@@ -613,19 +858,25 @@ class Bq769x0Model(RegisterFileModel):
         if addr == SYS_STAT:
             # write 1 to clear; bit 6 reserved
             self.regs[SYS_STAT] &= ~(value & chip.SYS_STAT_CLEARABLE)
+            self._update_alert(self.t_ns)
         elif CELLBAL1 <= addr < CELLBAL1 + self.variant.groups:
             if self.regs[SYS_STAT] & DEVICE_XREADY:
                 self.regs[addr] = 0  # held clear while XREADY is set (UNVERIFIED)
             self._push_balance()
+            self._balance_changed()
         elif addr == SYS_CTRL1:
             self._shut_seq = (self._shut_seq + [value & 0x03])[-3:]
             if self._shut_seq == [0b00, 0b01, 0b10]:
                 self.shipped = True
                 return
-            if value & ADC_EN and self._adc_next is None:
-                self._adc_next = self.t_ns + ADC_PERIOD_NS
+            if value & ADC_EN and not self._adc_on:
+                self._adc_on = True
+                if self.t_ns == self._cyc_start:  # at a boundary: this cycle converts
+                    self._adc_cycle = True
+                    self._start_windows()
             elif not value & ADC_EN:
-                self._adc_next = None
+                self._adc_on = False
+                self._adc_cycle = False
         elif addr == SYS_CTRL2:
             stat = self.regs[SYS_STAT]
             if self.fet_lockout:
@@ -635,9 +886,14 @@ class Bq769x0Model(RegisterFileModel):
                     self.regs[SYS_CTRL2] &= ~DSG_ON
             if value & CC_EN or value & CC_ONESHOT:
                 if self._cc_next is None:
-                    self._cc_next = self.t_ns + ADC_PERIOD_NS
+                    # the CC's windows are the cycles: this one if it starts now, else the next
+                    t = self.t_ns
+                    start = t if t == self._cyc_start else self._next_b
+                    self._cc_from = start
+                    self._cc_next = start + ADC_PERIOD_NS
                     self._cc_acc_vs = 0.0
             else:
+                self._cc_from = None
                 self._cc_next = None
 
     # I2C with CRC framing ------------------------------------------------------------------

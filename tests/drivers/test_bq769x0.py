@@ -109,7 +109,9 @@ def make_rig(compat: str = "ti,bq76940", model_params: dict | None = None,
     world = World(seed=7)
     clock = SimClock(world)
     model_cls, drv_cls = MODELS[compat]
-    model = model_cls(world, "bq", {"noise_scale": 0.0, **(model_params or {})})
+    # the chip's cycle in phase with boot (the timing tests pin their own phases)
+    model = model_cls(world, "bq", {"noise_scale": 0.0, "adc_phase_ns": 0,
+                                    **(model_params or {})})
     handle = mount(model, "i2c", address=0x08)
     drv = drv_cls("bq", handle, dict(driver_params or {}))
     clock.sleep_until(20 * MS)  # t_BOOTREADY ~10 ms
@@ -323,9 +325,14 @@ def test_cc_ready_flow_and_alert() -> None:
     assert "DEVICE_XREADY" in s.faults and not s.sys_stat & CC_READY
     assert not any(e[2] == CC_HI for e in rig.model.access_log if e[1] == "r")
     assert sys_stat_writes(rig.model)[-1] == DEVICE_XREADY
-    rig.model.fixed.set_current(-5.0)  # charging, from mid-window
+    # the CC's windows are the ADC's cycles (0, 250, 500 ms, ...): CC_EN at 20 ms starts
+    # at 250 ms; charging from the middle of that window
+    rig.clock.sleep_until(375 * MS)
+    rig.model.fixed.set_current(-5.0)
     s = rig.next_sample()
-    assert s.sys_stat & CC_READY and -5.0 < s.current_a < 0.0  # window average
+    assert s.sys_stat & CC_READY and s.current_a == pytest.approx(-2.5, abs=0.00844)
+    assert s.new_conversion and s.conversion_t_ns is not None
+    assert abs(s.conversion_t_ns - 500 * MS) <= s.conversion_tol_ns
     s = rig.next_sample()
     assert s.sys_stat & CC_READY and s.current_a == pytest.approx(-5.0, abs=0.00844)
     assert any(e[2] == CC_HI for e in rig.model.access_log if e[1] == "r")
@@ -363,7 +370,8 @@ def test_fet_lockout_while_ov_latched() -> None:
     rig = make_rig(driver_params={"ov_v": 3.6, "ov_delay_s": 1, "delay_dis": True})
     rig.drv.set_fets(True, True)
     rig.model.fixed.set_cell_v(0, 3.8)
-    rig.clock.sleep_until(rig.clock.now_ns() + 300 * MS)  # one conversion, no delay
+    # the cycle in progress averages 3.3 V into cell 1's slot; the next one reads 3.8 V
+    rig.clock.sleep_until(rig.clock.now_ns() + 550 * MS)  # one full conversion, no delay
     assert rig.model.regs[SYS_STAT] & OV and not rig.model.chg_on
     assert rig.drv.set_fets(True, True) == (False, True)
 
@@ -399,8 +407,11 @@ def test_ocd_and_scd_open_dsg() -> None:
     for k in range(4, 8):
         rig.clock.sleep_until(t + 5 * k * MS)
     assert not rig.model.dsg_on and rig.model.chg_on
-    s = rig.next_sample()
-    assert "OCD" in s.faults and not s.dsg_on
+    s = rig.next_sample()  # at once: a fault between conversions (no CC reading yet)
+    assert "OCD" in s.faults and not s.dsg_on and not s.new_conversion
+    assert s.current_a is None
+    s = rig.next_sample()  # the first conversion (CC window 250..500 ms)
+    assert s.new_conversion and s.faults == frozenset()
     assert s.current_a == pytest.approx(45.0, abs=0.01)
     # short circuit: 120 A on 1 mOhm > 100 mV, 70 us delay
     rig.model.fixed.set_current(120.0)
@@ -571,7 +582,10 @@ def test_stuck_scheduler_detected_by_missing_cc_ready() -> None:
     assert not rig.drv.health.stuck
     rig.model.inject("stuck")
     samples = rig.run(2.5)
-    assert samples and rig.drv.health.stuck and rig.drv.health.code == 2
+    # at most the conversion that ended before the freeze; a stopped chip's registers are
+    # not published again
+    assert len(samples) <= 1 and all(s.new_conversion for s in samples)
+    assert rig.drv.health.stuck and rig.drv.health.code == 2
 
 
 def test_ship_mode_sequence_silences_the_chip() -> None:

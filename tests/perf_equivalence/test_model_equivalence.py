@@ -83,9 +83,16 @@ def test_bno055_burst_fast_path_matches_per_byte_reads() -> None:
         m.read_burst(0x6A, 2)  # 0x6B is undefined on page 0
 
 
-def _scalar_conversion_noise(model: Bq76940Model) -> tuple[list[float], list[float]]:
-    cell = [model.noise(model.cell_noise_v) for _ in range(model.variant.inputs)]
-    ts = [model.noise(model.ts_noise_counts) for _ in range(model.variant.ts)]
+def _scalar_conversion_noise(model: Bq76940Model, reduced: np.ndarray
+                             ) -> tuple[list[float], list[float]]:
+    """One ``rng.normal`` per cell input (x2 over a reduced window), then one per TS input."""
+    scale = model.noise_scale
+    if scale == 0.0:
+        return [0.0] * model.variant.inputs, [0.0] * model.variant.ts
+    cell = [float(model.rng.normal(0.0, model.cell_noise_v * (2.0 if r else 1.0) * scale))
+            for r in reduced]
+    ts = [float(model.rng.normal(0.0, model.ts_noise_counts * scale))
+          for _ in range(model.variant.ts)]
     return cell, ts
 
 
@@ -94,9 +101,11 @@ def _scalar_conversion_noise(model: Bq76940Model) -> tuple[list[float], list[flo
 def test_bq769x0_batched_noise_is_the_scalar_stream(params: dict) -> None:
     m = Bq76940Model(World(seed=9), "bq", params)
     ref = copy.deepcopy(m)
+    rng = np.random.default_rng(1)
     for _ in range(50):
-        assert m._conversion_noise(m.variant.inputs, m.variant.ts) == \
-            _scalar_conversion_noise(ref)
+        reduced = rng.random(m.variant.inputs) < 0.3
+        cell, ts = m._conversion_noise(reduced)
+        assert (cell, ts) == _scalar_conversion_noise(ref, reduced)
 
 
 def test_crc8_table_matches_bit_loop() -> None:
