@@ -26,7 +26,7 @@ lock:
 	rm -rf .lock-venv
 	$(PYTHON) -m venv .lock-venv
 	.lock-venv/bin/python -m pip install -q --upgrade pip setuptools wheel
-	.lock-venv/bin/python -m pip install -q '.[dev]'
+	.lock-venv/bin/python -m pip install -q '.[dev,bench]'
 	{ echo "# Exact versions CI tested; make installs with these. Refresh: make lock"; \
 	  .lock-venv/bin/python -m pip freeze --all | grep -v '^pod-runtime[= @]' | LC_ALL=C sort -f; \
 	} > $(LOCK).new
@@ -53,6 +53,7 @@ bench-nav: $(STAMP)
 	$(PY) -m bench.nav_bench
 
 bench-bms: $(STAMP)
+	$(PIP) install -q -e '.[dev,bench]'
 	$(PY) -m bench.bms_bench
 
 bench-perf: $(STAMP)

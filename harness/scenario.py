@@ -30,7 +30,7 @@ FAULT_KINDS = (
     "cell_internal_short", "bq_crc_storm", "sensor_nack", "sensor_stuck", "sensor_dead",
     "strip_missed", "encoder_frame_errors", "over_temperature", "pressure_loss",
     "heartbeat_loss", "node_hang", "can_babbler", "can_bus_off", "can_frame_loss",
-    "motor_controller_silent",
+    "motor_controller_silent", "cell_aged", "tab_loosening",
 )
 NODE_NAMES = ("nav", "front", "rear", "vehicle", "power")
 SCENARIO_DIR = Path(str(resources.files("harness") / "scenarios"))
@@ -92,6 +92,20 @@ class CellShortParams(Strict):
     resistance_ohm: float = Field(1.0, gt=0, le=1000)
 
 
+class CellAgedParams(Strict):
+    #: the cell's capacity becomes this fraction of what it was (0.8: end of life)
+    capacity_fraction: float = Field(0.8, gt=0, le=1)
+    #: its R0, R1 and R2 are multiplied by this
+    resistance_factor: float = Field(1.6, ge=1, le=100)
+
+
+class TabLooseningParams(Strict):
+    #: the tab's series resistance grows at this rate from the fault's time ...
+    rate_ohm_per_s: float = Field(1.0e-4, gt=0, le=1.0)
+    #: ... up to this
+    max_ohm: float = Field(2.0e-3, gt=0, le=10.0)
+
+
 class CrcStormParams(WindowParams):
     #: share of the monitor's reads whose CRC is corrupted
     probability: float = Field(0.5, ge=0, le=1)
@@ -140,7 +154,8 @@ FAULT_PARAMS: dict[str, type[Strict]] = {
     "over_temperature": OverTemperatureParams, "pressure_loss": PressureLossParams,
     "heartbeat_loss": NoParams, "node_hang": NoParams, "can_babbler": BabblerParams,
     "can_bus_off": NoParams, "can_frame_loss": FrameLossParams,
-    "motor_controller_silent": NoParams,
+    "motor_controller_silent": NoParams, "cell_aged": CellAgedParams,
+    "tab_loosening": TabLooseningParams,
 }
 assert set(FAULT_PARAMS) == set(FAULT_KINDS)
 
@@ -198,6 +213,27 @@ class ExpectCfg(Strict):
     contactors_open: bool | None = None
     #: the pod (truth, not the firmware's belief) must stand still at the end (True)
     standstill: bool | None = None
+    #: the power node's HV SOC against the plant's truth (%, sampled every second): no
+    #: cell's estimate off by more than this, per-cell RMSE at most this, and the pack SOC
+    #: it reports (the weakest cell's lower bound) never more than this above the true
+    #: weakest cell (negative: always below it by at least that much)
+    soc_max_error_pct: float | None = Field(None, gt=0, le=100)
+    soc_max_rmse_pct: float | None = Field(None, gt=0, le=100)
+    soc_max_overestimate_pct: float | None = Field(None, ge=-100, le=100)
+    #: the power node's SOH report at the end flags exactly these cells, each as
+    #: "<cell>:<kind>" (kind: connection, resistance_high, capacity_low); [] : none
+    soh_flags: list[str] | None = Field(None, max_length=255)
+
+    @field_validator("soh_flags")
+    @classmethod
+    def _soh_flags(cls, v: list[str] | None) -> list[str] | None:
+        kinds = ("connection", "resistance_high", "capacity_low")
+        for item in v or []:
+            cell, _, kind = item.partition(":")
+            if not cell.isdigit() or kind not in kinds:
+                raise ValueError(f"{_short.repr(item)}: use <cell>:<kind>, kind one of "
+                                 + ", ".join(kinds))
+        return v
 
 
 class Scenario(Strict):

@@ -123,8 +123,19 @@ class EstimationSummary(_Block):
 
 
 class SocSummary(_Block):
+    """The power node's HV SOC against the plant's truth, sampled every second (%):
+    per-cell RMSE and largest error of its estimates; the largest amount by which the pack SOC
+    it reports (the weakest cell's lower bound) exceeded the true weakest cell (negative:
+    it always read low), and that figure's RMS; the same overestimate for the central
+    estimate of the weakest cell."""
+
     rmse_pct: float
     max_error_pct: float
+    max_overestimate_pct: float | None = None
+    reported_weakest_rmse_pct: float | None = None
+    weakest_central_max_overestimate_pct: float | None = None
+    OMIT_NONE = frozenset({"max_overestimate_pct", "reported_weakest_rmse_pct",
+                           "weakest_central_max_overestimate_pct"})
 
 
 class BmsFault(_Block):
@@ -329,6 +340,8 @@ HEALTH_WORDS = {1: "stale", 2: "suspect", 3: "missing"}
 #: fault kinds whose target is a device (``<node>.<device>``): the node's health watch saw it
 DEVICE_FAULTS = ("sensor_nack", "sensor_stuck", "sensor_dead", "bq_crc_storm",
                  "encoder_frame_errors")
+#: fault kinds the power node's state-of-health report names (``hv:<cell>`` targets)
+SOH_FAULTS = ("cell_aged", "tab_loosening")
 
 
 def _evidence(kind: str, target: str, by_name: dict[str, dict[str, Any]]
@@ -349,6 +362,11 @@ def _evidence(kind: str, target: str, by_name: dict[str, dict[str, Any]]
         for name, r in by_name.items():
             for t_s, stream, _n in r.get("detail", {}).get("counter_gaps", []):
                 out.append((t_s, name, f"{stream} frames missed"))
+    elif kind in SOH_FAULTS and target.startswith("hv:"):
+        soh = by_name.get("power", {}).get("detail", {}).get("soh", {})
+        for f in soh.get("flags", []):
+            if str(f["cell"]) == target.removeprefix("hv:"):
+                out.append((f["first_t_s"], "power", f"SOH {f['kind']} cell {f['cell']}"))
     return sorted(out)
 
 
@@ -453,6 +471,24 @@ def evaluate_expectations(sc: Scenario, summary: RunSummary, frame_ids: set[int]
         still = _finite(speed) and abs(speed) <= STANDSTILL_MPS
         add("standstill", e.standstill, speed, still == e.standstill,
             f"standstill: expected {e.standstill}, pod at {speed} m/s at the end")
+    soc = summary.soc
+    for key, limit, field in (("soc_max_error_pct", e.soc_max_error_pct, "max_error_pct"),
+                              ("soc_max_rmse_pct", e.soc_max_rmse_pct, "rmse_pct"),
+                              ("soc_max_overestimate_pct", e.soc_max_overestimate_pct,
+                               "max_overestimate_pct")):
+        if limit is None:
+            continue
+        got = getattr(soc, field) if soc is not None else None
+        add(key, limit, got, _finite(got) and got <= limit,
+            f"{key}: SOC {field} {got} > {limit}" if got is not None
+            else f"{key}: the run has no SOC figures")
+    if e.soh_flags is not None:
+        soh = (summary.node_detail or {}).get("power", {}).get("soh", {})
+        got_flags = sorted(f"{f['cell']}:{f['kind']}" for f in soh.get("flags", []))
+        want = sorted(e.soh_flags)
+        add("soh_flags", want, got_flags, got_flags == want,
+            f"soh_flags: the SOH report flags {got_flags or 'no cell'}, expected "
+            f"{want or 'none'}")
     for key, limit, field in (("max_detection_latency_s", e.max_detection_latency_s,
                                "detected_t_s"),
                               ("max_brake_latency_s", e.max_brake_latency_s, "brake_cmd_t_s")):

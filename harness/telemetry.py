@@ -187,6 +187,12 @@ class Telemetry:
         self.soc_sq_sum = 0.0
         self.soc_n = 0
         self.soc_max_err = 0.0
+        #: the reported pack SOC (the weakest cell's lower bound) against the true weakest
+        #: cell, and the central estimate of the weakest cell against it (%)
+        self.soc_max_over = -np.inf
+        self.soc_weak_sq_sum = 0.0
+        self.soc_weak_n = 0
+        self.soc_central_max_over = -np.inf
         #: per-cell arrays, every 100 ms
         self.cell_t_s: list[float] = []
         self.cell_v_true: list[np.ndarray] = []
@@ -335,10 +341,21 @@ class Telemetry:
         pack = self.asm.sim.world.parts.get("pack_hv")
         if soc is None or pack is None or not soc.initialised:
             return
-        err = (np.asarray(soc.soc) - pack.pack.true_soc()) * 100.0
+        true = pack.pack.true_soc()
+        est = np.asarray(soc.soc)
+        err = (est - true) * 100.0
         self.soc_sq_sum += float(np.sum(err * err))
         self.soc_n += err.size
         self.soc_max_err = max(self.soc_max_err, float(np.max(np.abs(err))))
+        weakest = float(true.min())
+        self.soc_central_max_over = max(self.soc_central_max_over,
+                                        (float(est.min()) - weakest) * 100.0)
+        rep = _value(self.nodes.get("power"), "power.soc_report")
+        if rep is not None:
+            over = (float(rep.pack_soc) - weakest) * 100.0
+            self.soc_max_over = max(self.soc_max_over, over)
+            self.soc_weak_sq_sum += over * over
+            self.soc_weak_n += 1
 
     def _sample_slow(self, t_ns: int) -> None:
         if t_ns < self._next_slow:
@@ -522,8 +539,14 @@ class Telemetry:
     def soc(self) -> dict[str, float]:
         if not self.soc_n:
             return {}
-        return {"rmse_pct": round((self.soc_sq_sum / self.soc_n) ** 0.5, 4),
-                "max_error_pct": round(self.soc_max_err, 4)}
+        out = {"rmse_pct": round((self.soc_sq_sum / self.soc_n) ** 0.5, 4),
+               "max_error_pct": round(self.soc_max_err, 4),
+               "weakest_central_max_overestimate_pct": round(self.soc_central_max_over, 4)}
+        if self.soc_weak_n:
+            out["max_overestimate_pct"] = round(self.soc_max_over, 4)
+            out["reported_weakest_rmse_pct"] = round(
+                (self.soc_weak_sq_sum / self.soc_weak_n) ** 0.5, 4)
+        return out
 
     def estimation(self) -> dict[str, Any]:
         return estimation_errors(self.rows)

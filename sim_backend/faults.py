@@ -248,6 +248,24 @@ def _prepare(pod: Any, kind: str, target: str, params: dict[str, Any]) -> Action
         if r <= 0:
             raise FaultTargetError("cell_internal_short: resistance_ohm must be positive")
         return lambda: pack.inject_internal_short(idx, r)
+    if kind == "cell_aged":
+        pack = part("pack_hv").pack
+        idx = _cell(target, "hv:", pack.n_cells)
+        cap = float(params.get("capacity_fraction", 0.8))
+        res = float(params.get("resistance_factor", 1.6))
+        if not 0 < cap <= 1 or res < 1:
+            raise FaultTargetError("cell_aged: capacity_fraction must lie in (0, 1] and "
+                                   "resistance_factor be >= 1")
+        return lambda: pack.inject_aging(idx, cap, res)
+    if kind == "tab_loosening":
+        pack = part("pack_hv").pack
+        idx = _cell(target, "hv:", pack.n_cells)
+        rate = float(params.get("rate_ohm_per_s", 1.0e-4))
+        ceiling = float(params.get("max_ohm", 2.0e-3))
+        if not (rate > 0 and ceiling > 0):
+            raise FaultTargetError("tab_loosening: rate_ohm_per_s and max_ohm must be "
+                                   "positive")
+        return lambda: pack.inject_tab_ramp(idx, rate, ceiling)
     if kind == "over_temperature":
         if target.startswith("hv:"):
             pack = part("pack_hv").pack

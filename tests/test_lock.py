@@ -36,6 +36,7 @@ def test_every_dependency_is_pinned() -> None:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
     wanted = list(project["project"]["dependencies"])
     wanted += project["project"]["optional-dependencies"]["dev"]
+    wanted += project["project"]["optional-dependencies"]["bench"]  # make lock and bench-bms
     wanted += project["build-system"]["requires"]
     pins = _lock()
     missing = [r for r in wanted if _requirement_name(r) not in pins]
@@ -60,7 +61,7 @@ def test_make_installs_through_the_lock() -> None:
     mk = (ROOT / "Makefile").read_text()
     assert "LOCK := requirements.lock" in mk
     assert "PIP_CONSTRAINT=$(CURDIR)/$(LOCK)" in mk
-    install = [ln for ln in mk.splitlines() if "pip install" in ln and ".[dev]" in ln]
+    install = [ln for ln in mk.splitlines() if "install" in ln and ".[dev" in ln]
     assert install and all("$(PIP)" in ln or ".lock-venv" in ln for ln in install)
     assert re.search(r"^\$\(STAMP\): .*\$\(LOCK\)", mk, re.M), "a new lock must reinstall"
     assert re.search(r"^lock:", mk, re.M)

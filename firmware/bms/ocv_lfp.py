@@ -1,16 +1,16 @@
 """The firmware's LiFePO4 OCV(SOC) curve and its derivative.
 
-The firmware keeps its own copy of the table (it must never import the simulation). The
-default is the public LFP table of LibreSolar/bms-firmware (``ocv_lfp`` in
-``app/src/bms_common.c``): 21 points from 0 % to 100 % SOC. Between the points a monotone
-cubic Hermite interpolant (Fritsch-Carlson slopes) is used, so the plateau stays flat without
-overshoot and dOCV/dSOC is continuous, which the EKF's measurement Jacobian needs. Beyond
-0..1 the curve continues along its end tangents. The table is injectable: pass any ascending
-(soc, volts) list.
+The firmware keeps its own table (it must never import the simulation): the default is the
+one measured by the characterisation procedure on the HV sample cell
+(``firmware.bms.cell_model.HV_CELL.ocv_points``: the relaxed voltages of an OCV test, at
+the SOCs the test counted). Between the points a monotone cubic Hermite interpolant
+(Fritsch-Carlson slopes) is used, so the plateau stays flat without overshoot and dOCV/dSOC
+is continuous, which the EKF's measurement Jacobian needs. Beyond 0..1 the curve continues
+along its end tangents. The table is injectable: pass any ascending (soc, volts) list.
 
-Observability note: between 20 % and 90 % SOC the curve rises only ~96 mV, and around 45-55 %
-by under 1 mV per 10 % SOC; voltage tells the estimator little there and SOC is carried
-by coulomb counting. The top knee (95-100 %) and the bottom (< 15 %) are steep.
+Observability note: between 20 % and 90 % SOC the curve rises only ~90 mV, and around
+45-55 % by under 1 mV per 5 % SOC; voltage tells the estimator little there and SOC is
+carried by coulomb counting. The top knee (95-100 %) and the bottom (< 15 %) are steep.
 """
 
 from __future__ import annotations
@@ -19,14 +19,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-#: LFP open-circuit voltage table: (state of charge as a fraction, volts)
-LFP_OCV_POINTS: tuple[tuple[float, float], ...] = (
-    (0.00, 2.833), (0.05, 3.132), (0.10, 3.177), (0.15, 3.190), (0.20, 3.213),
-    (0.25, 3.226), (0.30, 3.240), (0.35, 3.252), (0.40, 3.262), (0.45, 3.264),
-    (0.50, 3.265), (0.55, 3.268), (0.60, 3.271), (0.65, 3.275), (0.70, 3.283),
-    (0.75, 3.296), (0.80, 3.304), (0.85, 3.308), (0.90, 3.309), (0.95, 3.314),
-    (1.00, 3.392),
-)  # fmt: skip
+from firmware.bms.cell_model import HV_CELL
+
+#: the HV cell's OCV table: (state of charge as a fraction, volts), from its OCV test
+LFP_OCV_POINTS: tuple[tuple[float, float], ...] = HV_CELL.ocv_points
 
 
 def _knot_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:

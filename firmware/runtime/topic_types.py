@@ -65,6 +65,30 @@ class SocState:
 
 
 @dataclass(frozen=True, slots=True)
+class SocReport:
+    """What the power node reports of the HV SOC after a BMS cycle: every cell's lower
+    confidence bound and 1-sigma uncertainty (fractions, copies) and the pack SOC it sends,
+    the weakest cell's lower bound (fraction)."""
+
+    soc_low: np.ndarray
+    soc_std: np.ndarray
+    pack_soc: float
+
+
+@dataclass(frozen=True, slots=True)
+class SohState:
+    """The HV cells' state of health (``firmware.bms.soh``; arrays per cell, NaN before a
+    value settles): R0 (ohm), R0 over the pack median, capacity (Ah) and capacity over
+    nominal, and the flagged cells as (cell, kind)."""
+
+    r0_ohm: np.ndarray
+    resistance_rel: np.ndarray
+    capacity_ah: np.ndarray
+    capacity_rel: np.ndarray
+    flags: tuple[tuple[int, str], ...]
+
+
+@dataclass(frozen=True, slots=True)
 class IccUpdate:
     """One ICC detector update: its time (ns), the ICC per adjacent pair (pair i is cells i
     and i+1 mod N; NaN until the window is full), which pairs' gates were open, and the
@@ -115,6 +139,8 @@ TOPICS: dict[str, TopicSpec] = {
                                 doc="each strip our estimator associated"),
     "vehicle.state": TopicSpec(VehicleState, doc="state and commands, every vehicle tick"),
     "power.soc": TopicSpec(SocState, doc="SOC per cell, every BMS cycle"),
+    "power.soc_report": TopicSpec(SocReport, doc="reported SOC: lower bounds, every BMS cycle"),
+    "power.soh": TopicSpec(SohState, doc="cell health and connections, every BMS cycle"),
     "power.icc": TopicSpec(IccUpdate, keep=16, doc="every ICC detector update"),
     "power.cells": TopicSpec(CellState, doc="cells, balancing and current, every BMS cycle"),
     "power.status": TopicSpec(PowerStatus, doc="contactor coil and fault bits, every tick"),

@@ -16,7 +16,9 @@ each cell additionally supplies its balancing bleed current (set by the BQ769x0 
 when an internal short is injected, the current through the short resistance, which sits
 across the electrodes inside the can (it drains the cell and heats it, but is never seen by
 the current sensor). A tab-resistance fault adds series resistance between the cell and its
-voltage-sense point, so the measured cell voltage drops by R_tab * I_load.
+voltage-sense point, so the measured cell voltage drops by R_tab * I_load; a loosening tab
+(``inject_tab_ramp``) is one whose resistance grows with time. An aged cell
+(``inject_aging``) has lost capacity and gained resistance.
 
 Everything random comes from the ``numpy.random.Generator`` handed in, so a pack is fully
 deterministic for a given generator state.
@@ -117,6 +119,8 @@ class BatteryPack:
         self._r_tab = np.zeros(n)
         self._i_bal = np.zeros(n)
         self._r_tab_any = False
+        #: loosening tabs: (cell, ohm per second, ceiling ohm), advanced by ``step``
+        self._tab_ramps: list[tuple[int, float, float]] = []
         self._load_a = 0.0
         self._decay_dt = -1.0
         self._decay: tuple[np.ndarray, np.ndarray, float] = (self._v1, self._v2, 1.0)
@@ -238,6 +242,9 @@ class BatteryPack:
         self._temp_c = t_ss + (self._temp_c - t_ss) * a_th
         self._load_a = load
         self.time_s += dt_s
+        if self._tab_ramps:
+            for cell, rate, ceiling in self._tab_ramps:
+                self._r_tab[cell] = min(ceiling, self._r_tab[cell] + rate * dt_s)
 
     def _rc_gains(self, r1: np.ndarray, r2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(1 - a1) * R1 and (1 - a2) * R2 (the products the RC update starts with, left to
@@ -301,6 +308,31 @@ class BatteryPack:
         self._r_tab[self._check_cell(cell)] = r_tab_ohm
         self._r_tab_any = bool(np.any(self._r_tab != 0.0))
 
+    def inject_tab_ramp(self, cell: int, rate_ohm_per_s: float, max_ohm: float) -> None:
+        """A tab working loose on ``cell``: its resistance grows by ``rate_ohm_per_s`` (from
+        what it is now) up to ``max_ohm``, one step at a time (applied from the next step)."""
+        if rate_ohm_per_s <= 0.0 or max_ohm <= 0.0:
+            raise ValueError("rate_ohm_per_s and max_ohm must be positive")
+        i = self._check_cell(cell)
+        self._tab_ramps = [r for r in self._tab_ramps if r[0] != i]
+        self._tab_ramps.append((i, float(rate_ohm_per_s), float(max_ohm)))
+        self._r_tab_any = True
+
+    def inject_aging(self, cell: int, capacity_fraction: float, resistance_factor: float) -> None:
+        """Age ``cell``: its capacity becomes ``capacity_fraction`` of what it is (its SOC, a
+        fraction, is kept) and R0, R1, R2 are multiplied by ``resistance_factor``. The arrays
+        are replaced, not changed in place (the RC gains are cached on their identity)."""
+        if not 0.0 < capacity_fraction <= 1.0 or resistance_factor < 1.0:
+            raise ValueError("capacity_fraction must lie in (0, 1], resistance_factor >= 1")
+        i = self._check_cell(cell)
+        cap = self.capacity_ah.copy()
+        cap[i] *= capacity_fraction
+        self.capacity_ah = cap
+        for name in ("_r0_base", "_r1_base", "_r2_base"):
+            r = getattr(self, name).copy()
+            r[i] *= resistance_factor
+            setattr(self, name, r)
+
     def inject_over_temperature(
         self, cell: int, heat_w: float = 0.0, ambient_c: float | None = None
     ) -> None:
@@ -320,6 +352,7 @@ class BatteryPack:
         self._shorted = False
         self._r_tab[:] = 0.0
         self._r_tab_any = False
+        self._tab_ramps = []
         self._heat_extra_w[:] = 0.0
         self._extra_heat = False
 
@@ -360,6 +393,10 @@ class BatteryPack:
         """Present (temperature-adjusted) R0, R1, R2 of every cell."""
         r0, r1, r2 = self._resistances()
         return r0.copy(), r1.copy(), r2.copy()
+
+    def tab_resistances_ohm(self) -> np.ndarray:
+        """Present tab resistance of every cell (0 for a sound tab)."""
+        return self._r_tab.copy()
 
     def stored_rc_energy_j(self) -> np.ndarray:
         """Energy in the RC capacitors (C = tau / R)."""

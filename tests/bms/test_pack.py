@@ -132,3 +132,47 @@ def test_pack_sizes_and_voltage():
     assert 340.0 < hv.pack_voltage_v() < 370.0
     assert hv.pack_voltage_v() == pytest.approx(float(np.sum(hv.cell_voltages_v())))
     assert lv.cell.capacity_ah < hv.cell.capacity_ah
+
+
+def test_aging_takes_capacity_and_adds_resistance_on_one_cell_only():
+    pack = BatteryPack(4, np.random.default_rng(3), initial_soc=0.8)
+    ref = BatteryPack(4, np.random.default_rng(3), initial_soc=0.8)
+    q0 = pack.capacity_ah.copy()
+    soc0 = pack.true_soc()
+    r0 = pack.resistances_ohm()
+    pack.inject_aging(2, capacity_fraction=0.8, resistance_factor=1.5)
+    assert pack.capacity_ah[2] == pytest.approx(0.8 * q0[2])
+    assert pack.resistances_ohm()[0][2] == pytest.approx(1.5 * r0[0][2])
+    assert pack.resistances_ohm()[2][2] == pytest.approx(1.5 * r0[2][2])
+    for _ in range(200):
+        pack.step(0.5, 50.0)
+        ref.step(0.5, 50.0)
+    others = [0, 1, 3]
+    np.testing.assert_array_equal(pack.true_soc()[others], ref.true_soc()[others])
+    np.testing.assert_array_equal(pack.cell_voltages_v()[others], ref.cell_voltages_v()[others])
+    # the same charge out of a smaller cell: a fifth more SOC gone ... (1 / 0.8)
+    assert soc0[2] - pack.true_soc()[2] == pytest.approx((soc0[2] - ref.true_soc()[2]) / 0.8,
+                                                         rel=1e-9)
+    assert pack.cell_voltages_v()[2] < ref.cell_voltages_v()[2]
+    with pytest.raises(ValueError):
+        pack.inject_aging(1, capacity_fraction=1.2, resistance_factor=1.0)
+
+
+def test_a_loosening_tab_grows_to_its_ceiling_and_shows_under_load():
+    pack = BatteryPack(3, np.random.default_rng(4), initial_soc=0.6)
+    pack.inject_tab_ramp(1, rate_ohm_per_s=1e-4, max_ohm=1.5e-3)
+    pack.step(5.0, 0.0)
+    assert pack.tab_resistances_ohm()[1] == pytest.approx(5e-4)
+    v_rest = pack.cell_voltages_v()
+    pack.step(20.0, 0.0)
+    assert pack.tab_resistances_ohm()[1] == pytest.approx(1.5e-3)  # the ceiling
+    assert pack.tab_resistances_ohm()[[0, 2]].tolist() == [0.0, 0.0]
+    np.testing.assert_allclose(pack.cell_voltages_v(), v_rest, atol=1e-6)  # no load, no drop
+    ref = BatteryPack(3, np.random.default_rng(4), initial_soc=0.6)
+    ref.step(25.0, 0.0)
+    pack.step(0.01, 100.0)
+    ref.step(0.01, 100.0)
+    assert ref.cell_voltages_v()[1] - pack.cell_voltages_v()[1] == pytest.approx(0.15, rel=1e-6)
+    pack.clear_faults()
+    pack.step(1.0, 100.0)
+    assert pack.tab_resistances_ohm()[1] == 0.0

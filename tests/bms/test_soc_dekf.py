@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
-from firmware.bms.ocv_lfp import LFP_OCV
+from firmware.bms.ocv_lfp import LFP_OCV, OcvCurve
 from firmware.bms.soc_dekf import DekfConfig, SocDekf
-from sim_backend.battery import BatteryPack, CellSpread
+from sim_backend.battery import LFP_OCV_TABLE, BatteryPack, CellSpread
 
-#: the textbook DEKF: no robustness additions, so filterpy can reproduce it exactly
+#: the textbook DEKF: no robustness additions (no bias state either), so filterpy can
+#: reproduce it exactly
 PLAIN = dict(
     adaptive_soc=False,
     state_update_iterations=1,
@@ -16,6 +17,10 @@ PLAIN = dict(
     transient_error_ohm=0.0,
     param_uncertainty_in_state=False,
     param_update_min_current_a=0.0,
+    voltage_bias_std_v=0.0,
+    current_offset_std_a=0.0,
+    capacity_uncertainty_rel=0.0,
+    meas_noise_v=5e-3,  # R1 stays inside its bounds on this data (a clip is no EKF step)
 )
 
 
@@ -166,7 +171,10 @@ def test_coulomb_counting_holds_the_plateau():
     """Exact model, no noise, correct start on the plateau: the estimate follows truth."""
     spread = CellSpread(capacity_rel=0, resistance_rel=0, tau_rel=0, soc_abs=0)
     pack = BatteryPack(3, np.random.default_rng(1), spread=spread, initial_soc=0.55)
-    est = SocDekf(3, DekfConfig(), initial_soc=0.55)
+    c = pack.cell  # the exact model: the plant's own cell and table
+    cfg = DekfConfig(capacity_ah=c.capacity_ah, r0_ohm=c.r0_ohm, r1_ohm=c.r1_ohm,
+                     r2_ohm=c.r2_ohm, tau1_s=c.tau1_s, tau2_s=c.tau2_s)
+    est = SocDekf(3, cfg, initial_soc=0.55, ocv=OcvCurve(LFP_OCV_TABLE))
     est.reset_soc(0.55, 0.01)
     dt = 0.25
     for k in range(4000):
@@ -183,7 +191,7 @@ def test_init_from_rest_voltages_and_outputs():
     est.init_from_rest_voltages(LFP_OCV.ocv_v(soc))
     np.testing.assert_allclose(est.soc, soc, atol=1e-6)
     assert est.soc_std[2] > est.soc_std[3]  # the plateau is uncertain, the knee is not
-    assert est.state.shape == (4, 3) and est.state_covariance.shape == (4, 3, 3)
+    assert est.state.shape == (4, 4) and est.state_covariance.shape == (4, 4, 4)  # + bias
     assert est.params.shape == (4, 3) and est.param_covariance.shape == (4, 3, 3)
 
 
@@ -195,5 +203,105 @@ def test_missing_readings_do_not_poison_the_filter():
     assert np.all(np.isfinite(est.soc)) and np.all(np.isfinite(est.params))
     assert np.all(np.isfinite(est.state_covariance))
     # the cell without readings only coulomb-counts, its SOC uncertainty grows
-    assert est.soc[1] == pytest.approx(0.6 - 20 * 50.0 * 0.25 / 3600.0 / 25.0, abs=1e-12)
+    q = DekfConfig().capacity_ah
+    assert est.soc[1] == pytest.approx(0.6 - 20 * 50.0 * 0.25 / 3600.0 / q, abs=1e-12)
     assert est.soc_std[1] >= DekfConfig().soc_std0
+
+
+# --------------------------------------------------------------------------- the pod's bias
+
+
+def _pod_rest_run(filter_cls, cfg, i_offset_a: float, offset_v: float = 1.0e-3, seed: int = 4,
+                  n: int = 16):
+    """A pack resting at 90 % SOC (the flat top of the plateau) with a 0.17 A idle draw, one
+    6 s launch ramp to 80 A at 2 s, then rest to 80 s, as the nominal pod run; the monitor
+    reads each cell with a static offset (sigma ``offset_v``) and 0.38 mV noise, the current
+    sensor with a
+    zero error ``i_offset_a``. The filter starts from the mean of the first four readings.
+    Returns (reported weakest - true weakest, central mean error) per step (fractions)."""
+    rng = np.random.default_rng(seed)
+    pack = BatteryPack(n, np.random.default_rng(seed + 1), initial_soc=0.9)
+    offset = offset_v * rng.standard_normal(n)
+    dt = 0.25
+    est = filter_cls(n, cfg)
+    readings, over, mean_err = [], [], []
+    for k in range(int(80 / dt)):
+        t = k * dt
+        i_true = 0.17 + (80.0 * min(1.0, (t - 2.0) / 6.0) if 2.0 <= t < 8.0 else 0.0)
+        pack.step(dt, i_true)
+        v = pack.cell_voltages_v() + offset + 0.38e-3 * rng.standard_normal(n)
+        i_meas = i_true + i_offset_a + 0.05 * rng.standard_normal()
+        if k < 4:
+            readings.append(v)
+            if k == 3:
+                try:
+                    est.init_from_rest_voltages(np.mean(readings, axis=0), readings=4)
+                except TypeError:  # the filter before the bias state took one reading
+                    est.init_from_rest_voltages(np.mean(readings, axis=0))
+            continue
+        est.step(v, i_meas, dt)
+        truth = pack.true_soc()
+        low = est.soc_lower() if hasattr(est, "soc_lower") else est.soc
+        over.append(low.min() - truth.min())
+        mean_err.append(np.mean(est.soc - truth))
+    return np.array(over), np.array(mean_err)
+
+
+@pytest.mark.parametrize("i_offset_a", [0.8, -0.8, 0.0])
+@pytest.mark.parametrize("offset_v", [0.0, 1.0e-3])
+def test_a_current_zero_error_does_not_make_the_pack_read_high(i_offset_a: float,
+                                                               offset_v: float) -> None:
+    """The nominal run's bias: a Hall sensor's +0.8 A zero error, read through the cells'
+    resistance on the flat plateau, walked the old filter's SOC up by 2-3 % (the old filter
+    gives +4.1 % for the weakest cell and +2.9 % on average on this run). The pack SOC
+    reported (the weakest cell's lower bound) must stay below the true weakest cell, the
+    central estimate must not drift high, nor run away low."""
+    over, mean_err = _pod_rest_run(SocDekf, DekfConfig(), i_offset_a, offset_v)
+    assert over.max() <= 0.01
+    assert mean_err.max() < 0.01
+    assert mean_err.min() > -0.03
+
+
+def test_without_the_bias_state_the_pack_reads_high() -> None:
+    """The same run with the filter set up as before this change (no bias state, the old
+    noise and model-error settings, the central estimate reported) reads the pack high:
+    the test above tests the fix."""
+    cfg = DekfConfig(voltage_bias_std_v=0.0, current_offset_std_a=0.0, report_sigmas=0.0,
+                     table_soc_std=0.0,
+                     meas_noise_v=5e-3, model_error_ohm=1e-4, model_error_decay_s=30.0,
+                     param_sees_model_error=False)
+    over, mean_err = _pod_rest_run(SocDekf, cfg, 0.8, offset_v=0.0)
+    assert over.max() > 0.01 and mean_err.max() > 0.02
+
+
+def test_init_on_the_plateau_spans_the_interval_the_voltage_allows() -> None:
+    est = SocDekf(3, DekfConfig())
+    soc = np.array([0.5, 0.9, 0.985])
+    v = LFP_OCV.ocv_v(soc)
+    est.init_from_rest_voltages(v, readings=4)
+    u = np.hypot(est.bias_std_v, DekfConfig().meas_noise_v / 2.0)
+    half = 0.5 * (LFP_OCV.soc_from_ocv(v + u) - LFP_OCV.soc_from_ocv(v - u))
+    np.testing.assert_allclose(est.soc_std, np.clip(half, 0.005, 0.3), rtol=1e-9)
+    assert est.soc_std[0] > est.soc_std[1] > est.soc_std[2]  # mid plateau, top, knee
+    # SOC and bias start correlated as one reading makes them (SOC high <-> bias low)
+    assert np.all(est.state_covariance[:, 0, est.ib] < 0.0)
+    table = DekfConfig().table_soc_std
+    np.testing.assert_allclose(est.soc_lower(),
+                               np.clip(est.soc - np.hypot(est.soc_std, table), 0, 1))
+    assert est.pack_soc_conservative() == pytest.approx(est.soc_lower().min())
+
+
+def test_config_for_scales_a_small_cell() -> None:
+    from firmware.bms.cell_model import HV_CELL, LV_CELL
+    from firmware.bms.soc_dekf import config_for
+
+    hv = config_for(HV_CELL)
+    base = DekfConfig()
+    assert hv.model_error_ohm == pytest.approx(base.model_error_ohm)
+    lv = config_for(LV_CELL)
+    k_r = (LV_CELL.r0_ohm + LV_CELL.r1_ohm + LV_CELL.r2_ohm) / (
+        HV_CELL.r0_ohm + HV_CELL.r1_ohm + HV_CELL.r2_ohm)
+    assert lv.capacity_ah == LV_CELL.capacity_ah and lv.tau2_s == LV_CELL.tau2_s
+    assert lv.model_error_ohm == pytest.approx(base.model_error_ohm * k_r)
+    assert lv.current_offset_std_a == pytest.approx(
+        base.current_offset_std_a * LV_CELL.capacity_ah / HV_CELL.capacity_ah)

@@ -118,8 +118,10 @@ def test_power_refuses_a_pack_that_does_not_split_into_monitors() -> None:
 
 
 def test_power_lv_soc_filter_takes_the_configured_cell_model() -> None:
+    from firmware.bms.cell_model import LV_CELL
+
     n, _ = _node(PowerNode, "power", [])
-    assert n.lv_soc_filter.config.capacity_ah == 10.0
+    assert n.lv_soc_filter.config.capacity_ah == LV_CELL.capacity_ah  # its fitted model
     p = PowerNode(NodeContext(name="power", clock=FakeClock(), can_bus=None, dictionary=DICT,
                               config={"lv_cell_capacity_ah": 20.0, "lv_cell_r0_ohm": 0.002}))
     p.setup()

@@ -44,7 +44,10 @@ def test_nominal_run_accelerates_coasts_brakes_and_stops(nominal) -> None:
     assert 0 < s["stop_position_m"] < 1250 and s["track_end_margin_m"] >= 50
     assert s["max_speed_mps"] == pytest.approx(25.0, abs=1.0)
     assert s["hv_contactor_closed"] is True
-    assert set(s["soc"]) == {"rmse_pct", "max_error_pct"} and 0 < s["soc"]["rmse_pct"] < 10
+    assert set(s["soc"]) == {"rmse_pct", "max_error_pct", "max_overestimate_pct",
+                             "reported_weakest_rmse_pct",
+                             "weakest_central_max_overestimate_pct"}
+    assert 0 < s["soc"]["rmse_pct"] < 10 and s["soc"]["max_overestimate_pct"] <= 1.0
     assert set(s["bms"]) == {"faults", "balancing_cells_max", "min_cell_v", "max_cell_v",
                              "max_temp_c"} and s["bms"]["faults"] == []
     assert 3.0 < s["bms"]["min_cell_v"] < s["bms"]["max_cell_v"] < 3.5
