@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python -m bench.bms_bench [--quick] [--workers N]
+    python -m bench.bms_bench [--quick] [--workers N] [--healthy-hours H]
 
 It writes ``bench-results/bms.json`` and prints a table with PASS/MISS against the targets
 (it never fails). Truth comes from ``sim_backend.battery.BatteryPack`` (108 LFP cells); the
@@ -19,12 +19,18 @@ Sections of the JSON:
   observable) and the BMS booting at rest before the runs, plus two harder variants
   reported as they come (92 %: the shallow 90-95 % segment; 97 % but starting under load);
   step cost of one all-cells update.
-* ``icc``: internal shorts of 0.5, 1, 2 and 5 ohm on a random cell, injected at a random
-  instant of the first pod run after a 150 s warm-up, over 50 seeds; latency from
-  injection to the first flag of that cell, observed for 20 s; false alarms over 10 h of
-  healthy runs and rests. Top level: the shipped configuration (1-4 Hz, the BQ76940's
-  250 ms ADC cycle being the ceiling); ``icc.fast_monitor_20hz``: the same detector allowed
-  to sample at 20 Hz, i.e. what a faster cell monitor would give.
+* ``icc``: the internal-short detector (``firmware.bms.short_detector``, one per BQ76940)
+  on the pack read the way the pod reads it (``bench.bms_chain``); the campaign is
+  ``bench/bms_short_bench.py``: shorts of 0.05-2 ohm on a random cell in each phase of a pod
+  run (drive, coast, brake, rest) after a warm-up and at cold starts, latency to the first
+  flag of that cell; false alarms over 20 one-hour healthy runs (bench and nominal-like
+  profiles, each from a cold boot); detection against the cell-ADC noise and against a
+  misaligned current. ``icc.detection_rate`` keeps its meaning: shorts of 1 ohm or less
+  flagged within 1 s.
+* ``meta``: wall time (``wall_s``, also ``bench_wall_s``), workers, CPU seconds.
+
+All jobs (the SOC section, the PyBaMM check when installed, every ICC run) share one process
+pool (``--workers``, default every CPU); every seed is fixed.
 
 The benchmark is the only place that may import both the simulation and the firmware.
 """
@@ -32,17 +38,23 @@ The benchmark is the only place that may import both the simulation and the firm
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import hashlib
+import importlib
+import inspect
 import json
 import math
 import os
+import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from firmware.bms.icc import IccConfig, IccDetector
 from firmware.bms.soc_dekf import DekfConfig, SocDekf
 from sim_backend.battery import BatteryPack
 
@@ -235,185 +247,30 @@ def converge_time_s(t_s: np.ndarray, err: np.ndarray, tol: float = 0.02) -> np.n
 
 
 # ---------------------------------------------------------------------------- ICC
+# The internal-short campaign lives in bench/bms_short_bench.py (it imports this module's
+# load profile, so it is imported late, in main).
 
 
-@dataclass
-class IccRunResult:
-    latency_s: float | None  # injection -> first flag of the faulted cell (None: missed)
-    method: str | None
-    wrong_cells: int  # other cells flagged during the run (false alarms)
-    hours: float
-    armed_at_injection: bool = True
+def _pybamm_job(quick: bool) -> dict[str, object]:
+    """The PyBaMM SOC check of ``bench.bms_pybamm`` (its section function), or why not: a
+    check that cannot run is reported, it does not take the hours of the ICC runs with it."""
+    try:
+        from bench import bms_pybamm
+
+        fn = getattr(bms_pybamm, "pybamm_section", None) or bms_pybamm.pybamm_check
+        return dict(fn(quick))
+    except ImportError as exc:  # PyBaMM is the optional ``bench`` extra
+        return {"pybamm_skipped": f"{type(exc).__name__}: {exc}"}
+    except Exception as exc:  # reported in the JSON instead
+        return {"pybamm_error": f"{type(exc).__name__}: {exc}"}
 
 
-def _drive(
-    pack: BatteryPack,
-    det: IccDetector,
-    sens: Sensors,
-    prof: Profile,
-    fault: tuple[int, int, float] | None = None,
-) -> tuple[float | None, str | None, int, float, bool]:
-    """Step the pack through ``prof`` and sample the detector at the period it asks for.
-    ``fault = (profile index, cell, r_short_ohm)``. Returns (latency, method, number of
-    other cells flagged, simulated seconds, residual detector armed at injection)."""
-    dt = prof.dt_s
-    n = len(prof.current_a)
-    t_since = 0.0
-    t = 0.0
-    t_inject: float | None = None
-    fault_cell = -1
-    latency: float | None = None
-    method: str | None = None
-    armed = False
-    last = None
-    k = 0
-    while k < n:
-        if fault is not None and k == fault[0]:
-            pack.inject_internal_short(fault[1], fault[2])
-            t_inject = t
-            fault_cell = fault[1]
-            armed = det.residual_armed
-        i_a = float(prof.current_a[k])
-        period = det.sample_period_s
-        # merge profile steps of constant current while the detector is not due
-        m = 1
-        while (
-            m < 20
-            and k + m < n
-            and prof.current_a[k + m] == i_a
-            and t_since + (m + 1) * dt < period - 1e-9
-            and (fault is None or k + m != fault[0])
-        ):
-            m += 1
-        pack.step(dt * m, i_a)
-        k += m
-        t += dt * m
-        t_since += dt * m
-        if t_since + 1e-9 < period:
-            continue
-        j = k - 1
-        det.update_context(
-            float(prof.rpm[j]), float(prof.velocity_mps[j]), float(prof.accel_mps2[j])
-        )
-        last = det.update(sens.voltages(pack.cell_voltages_v()), sens.current(i_a), t_since)
-        t_since = 0.0
-        if t_inject is not None and latency is None:
-            for f in last.new_flags:
-                if f.cell == fault_cell:
-                    latency = t - t_inject
-                    method = f.method
-                    break
-        if latency is not None and t_inject is not None and t - t_inject > latency + 2.0:
-            break  # found; a little more time to see whether neighbours get flagged too
-    flagged = last.flagged if last is not None else ()
-    wrong = len({f.cell for f in flagged if f.cell != fault_cell})
-    return latency, method, wrong, t, armed
-
-
-def run_icc_fault(
-    seed: int,
-    r_short_ohm: float,
-    cfg: IccConfig,
-    warmup_s: float = 150.0,
-    observe_s: float = 20.0,
-    sensors: SensorModel | None = None,
-) -> IccRunResult:
-    """A short of ``r_short_ohm`` on a random cell, injected at a random instant within the
-    first 25 s of the first pod run after ``warmup_s`` (accelerating, coasting or braking)."""
-    rng = np.random.default_rng([seed, 11])
-    pack = BatteryPack.hv(np.random.default_rng([seed, 12]), initial_soc=rng.uniform(0.5, 0.9))
-    sens = Sensors(pack.n_cells, np.random.default_rng([seed, 13]), sensors or SensorModel())
-    prof = pod_profile(np.random.default_rng([seed, 14]), warmup_s + 900.0, SIM_DT_S)
-    starts = [s for s in prof.run_starts if s * SIM_DT_S >= warmup_s]
-    k_inj = starts[0] + int(rng.uniform(0.0, 25.0) / SIM_DT_S)
-    cell = int(rng.integers(pack.n_cells))
-    end = min(len(prof.current_a), k_inj + int(observe_s / SIM_DT_S))
-    sub = Profile(
-        prof.dt_s,
-        prof.current_a[:end],
-        prof.accel_mps2[:end],
-        prof.velocity_mps[:end],
-        prof.rpm[:end],
-    )
-    det = IccDetector(pack.n_cells, cfg)
-    lat, method, wrong, t, armed = _drive(pack, det, sens, sub, fault=(k_inj, cell, r_short_ohm))
-    return IccRunResult(lat, method, wrong, t / 3600.0, armed)
-
-
-def run_icc_nominal(
-    seed: int, duration_s: float, cfg: IccConfig, sensors: SensorModel | None = None
-) -> IccRunResult:
-    """A healthy pack through pod runs and rests (every other seed rests much more):
-    every flag is a false alarm."""
-    rng = np.random.default_rng([seed, 21])
-    pack = BatteryPack.hv(np.random.default_rng([seed, 22]), initial_soc=rng.uniform(0.75, 0.95))
-    sens = Sensors(pack.n_cells, np.random.default_rng([seed, 23]), sensors or SensorModel())
-    rest_prob = 0.3 if seed % 2 == 0 else 0.8
-    prof = pod_profile(np.random.default_rng([seed, 24]), duration_s, SIM_DT_S, 30.0, rest_prob)
-    det = IccDetector(pack.n_cells, cfg)
-    _, _, wrong, t, _ = _drive(pack, det, sens, prof)
-    return IccRunResult(None, None, wrong, t / 3600.0)
-
-
-def _fault_job(args: tuple[int, float, IccConfig]) -> tuple[float, IccRunResult]:
-    seed, r_ohm, cfg = args
-    return r_ohm, run_icc_fault(seed, r_ohm, cfg)
-
-
-def _nominal_job(args: tuple[int, float, IccConfig]) -> IccRunResult:
-    seed, duration_s, cfg = args
-    return run_icc_nominal(seed, duration_s, cfg)
-
-
-def _pct(values: list[float], q: float) -> float | None:
-    return float(np.percentile(values, q)) if values else None
-
-
-def icc_campaign(
-    cfg: IccConfig,
-    seeds: int,
-    resistances_ohm: tuple[float, ...],
-    nominal_runs: int,
-    nominal_s: float,
-    pool: ProcessPoolExecutor,
-    within_s: float = 1.0,
-) -> dict[str, object]:
-    """Detection over seeds and resistances plus false alarms over nominal hours."""
-    jobs = [(s, r, cfg) for r in resistances_ohm for s in range(seeds)]
-    faults = list(pool.map(_fault_job, jobs))
-    noms = list(pool.map(_nominal_job, [(1000 + s, nominal_s, cfg) for s in range(nominal_runs)]))
-    per_r: dict[str, dict[str, object]] = {}
-    for r in resistances_ohm:
-        rs = [x for rr, x in faults if rr == r]
-        lat = [x.latency_s for x in rs if x.latency_s is not None]
-        methods: dict[str, int] = {}
-        for x in rs:
-            if x.method is not None:
-                methods[x.method] = methods.get(x.method, 0) + 1
-        per_r[f"{r:g}"] = {
-            "runs": len(rs),
-            "detection_rate": sum(v <= within_s for v in lat) / len(rs),
-            "detected_within_observation": len(lat) / len(rs),
-            "latency_s_p50": _pct(lat, 50),
-            "latency_s_p95": _pct(lat, 95),
-            "methods": methods,
-            "residual_armed_at_injection": sum(x.armed_at_injection for x in rs) / len(rs),
-        }
-    small = [x for rr, x in faults if rr <= 1.0]
-    lat_small = [x.latency_s for x in small if x.latency_s is not None]
-    wrong_in_fault_runs = sum(x.wrong_cells for _, x in faults)
-    return {
-        "detection_rate": sum(v <= within_s for v in lat_small) / max(1, len(small)),
-        "latency_s_p50": _pct(lat_small, 50),
-        "latency_s_p95": _pct(lat_small, 95),
-        "false_alarms": sum(x.wrong_cells for x in noms),
-        "nominal_hours": sum(x.hours for x in noms),
-        "wrong_cell_flags_in_fault_runs": wrong_in_fault_runs,
-        "fault_run_hours": sum(x.hours for _, x in faults),
-        "seeds": seeds,
-        "per_resistance_ohm": per_r,
-        "sample_rate_max_hz": cfg.rate_max_hz,
-    }
+def _soc_job(quick: bool) -> dict[str, object]:
+    """``soc_section`` on a worker; a failure is reported in the JSON and the table."""
+    try:
+        return soc_section(quick)
+    except Exception as exc:  # reported in the JSON instead
+        return {"error": f"{type(exc).__name__}: {exc}"}
 
 
 # ---------------------------------------------------------------------------- report
@@ -423,9 +280,15 @@ TARGETS = {
     "soc_rmse_pct": 1.0,
     "soc_converge_s": 300.0,
     "soc_step_cost_us": 1000.0,
-    "icc_detection_rate": 0.95,
+    # shorts <= 1 ohm (0.05 .. 1 ohm, every phase), that cell flagged, at the model's noise
+    "icc_detection_rate": 0.95,  # within 1 s
+    "icc_detection_rate_0p5s": 0.95,  # within 0.5 s
+    # 1 and 0.5 ohm within 1 s with 1 mV of cell-ADC noise
+    "icc_detection_rate_1s_at_1mV": 0.95,
+    # 0.05 ohm flagged by the first conversion whose slot window follows the short
+    "icc_first_conversion_rate_0p05": 0.95,
     "icc_false_alarms": 0,
-    "icc_nominal_hours": 10.0,
+    "icc_nominal_hours": 20.0,  # healthy hours the false-alarm count must cover
 }
 
 
@@ -501,57 +364,139 @@ def soc_section(quick: bool) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer seeds and hours (smoke run)")
-    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--healthy-hours", type=int, default=None,
+                    help="one-hour healthy runs for the false-alarm count (default 20; "
+                         "--quick: two short runs)")
     ap.add_argument("--out", default="bench-results/bms.json")
+    ap.add_argument("--fresh", action="store_true",
+                    help="ignore the finished ICC runs kept next to --out (a stopped run "
+                         "otherwise resumes; the figures are the same)")
     args = ap.parse_args(argv)
+    if args.workers < 1 or (args.healthy_hours is not None and args.healthy_hours < 1):
+        ap.error("--workers and --healthy-hours must be at least 1")
     t0 = time.perf_counter()
-    seeds = 10 if args.quick else 50
-    nominal_runs = 2 if args.quick else 10
-    resistances = (0.5, 1.0, 2.0, 5.0)
+    # the functions the workers run are taken from the importable module, also when this
+    # file runs as __main__
+    this = importlib.import_module("bench.bms_bench")
+    from bench import bms_short_bench as sb
 
-    soc = soc_section(args.quick)
+    sources = _source_digests()
+    sizes = sb.QUICK if args.quick else sb.FULL
+    if args.healthy_hours is not None:
+        sizes = dataclasses.replace(sizes, healthy_runs=args.healthy_hours,
+                                    healthy_run_s=3600.0)
+    jobs = [*sb.plan(sizes),
+            # started first: short, and a failure shows at once
+            sb.Job(("pybamm",), this._pybamm_job, (args.quick,), 2e9, cacheable=False),
+            sb.Job(("soc",), this._soc_job, (args.quick,), 1e9, cacheable=False)]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cache = out.with_name(out.stem + ".runs.jsonl")
+    if args.fresh and cache.exists():
+        cache.unlink()
+    # what a kept run depends on: the sources above but this file, whose report may change
+    # without changing a run, for which the load profile stands
+    own = str(Path(__file__).resolve().relative_to(Path(__file__).resolve().parent.parent))
+    deps = {k: v for k, v in sources.items() if k != own}
+    deps["pod_profile"] = hashlib.sha256(
+        (inspect.getsource(Profile) + inspect.getsource(pod_profile)).encode()).hexdigest()[:12]
+    digest = hashlib.sha256(json.dumps(deps, sort_keys=True).encode()).hexdigest()[:16]
+    print(f"bms bench: {len(jobs)} jobs on {args.workers} workers"
+          f"{' (quick)' if args.quick else ''}", file=sys.stderr, flush=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        icc_default = icc_campaign(IccConfig(), seeds, resistances, nominal_runs, 3600.0, pool)
-        fast = IccConfig(rate_max_hz=20.0)
-        icc_fast = icc_campaign(fast, seeds, resistances, nominal_runs, 3600.0, pool)
-
+        stats: dict[str, int] = {}
+        res = sb.run_jobs(pool, jobs, cache=cache, digest=digest, stats=stats)
+    soc = dict(res.pop(("soc",)))
+    pyb = res.pop(("pybamm",))
+    if all(k.startswith("pybamm") for k in pyb):
+        soc.update(pyb)
+    else:
+        soc["pybamm"] = pyb
+    icc = sb.summarise(sizes, res)
+    wall = time.perf_counter() - t0
     result = {
         "soc": soc,
-        "icc": {
-            **icc_default,
-            "config": "shipped IccConfig(): 1 Hz at rest .. 4 Hz moving (BQ76940 ADC cycle)",
-            "fast_monitor_20hz": {**icc_fast, "config": "IccConfig(rate_max_hz=20)"},
-        },
+        "icc": icc,
         "setup": {
             "cells": 108,
             "sim_dt_s": SIM_DT_S,
             "soc_sample_period_s": BQ_PERIOD_S,
             "sensors": SensorModel().__dict__,
-            "icc_default_rate_hz": [IccConfig().rate_rest_hz, IccConfig().rate_max_hz],
-            "icc_fault_observation_s": 20.0,
-            "icc_warmup_s": 150.0,
+            "icc_chain": "bench.bms_chain.PackChain: 10 ms truth steps, nine BQ76940s, 50 ms "
+                         "slots at a random phase each, 100 Hz Hall current",
+            "icc_fault_observation_s": sizes.observe_s,
+            "icc_cell_adc_noise_v": icc["setup"]["chain"]["noise_v"],
         },
         "targets": TARGETS,
-        "bench_wall_s": time.perf_counter() - t0,
+        "bench_wall_s": wall,
+        "meta": {
+            "wall_s": wall,
+            "workers": args.workers,
+            "cpu_count": os.cpu_count(),
+            "quick": args.quick,
+            "jobs": len(jobs),
+            "cpu_s": icc["cpu_s"],
+            "sources_sha256_12": sources,
+            "runs_cache": str(cache),
+            "jobs_from_cache": stats.get("from_cache", 0),
+            "jobs_run": stats.get("run", 0),
+        },
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2, default=float) + "\n")
     print_table(result)
-    print(f"wrote {out}  ({result['bench_wall_s']:.0f} s)")
+    print(f"wrote {out}  ({wall:.0f} s wall, {args.workers} workers)")
     return 0
 
 
-def print_table(res: dict[str, object]) -> None:
-    """The human-readable summary with PASS/MISS against the targets."""
+def _source_digests() -> dict[str, str]:
+    """Short digests of the files the ICC figures depend on, as read at the start (the
+    workers run what was loaded then)."""
+    import firmware.bms.short_detector
+    import firmware.bms.slot_current
+    import sim_backend.battery
+    from bench import bms_chain, bms_short_bench
+
+    mods = (firmware.bms.short_detector, firmware.bms.slot_current, bms_chain, bms_short_bench)
+    files = [Path(m.__file__).resolve() for m in mods] + [Path(__file__).resolve()]
+    files += sorted(Path(sim_backend.battery.__file__).resolve().parent.glob("*.py"))
+    root = Path(__file__).resolve().parent.parent
+    return {str(f.relative_to(root)): hashlib.sha256(f.read_bytes()).hexdigest()[:12]
+            for f in files}
+
+
+def _ge(v: object, target: float) -> bool:
+    return isinstance(v, (int, float)) and v >= target
+
+
+def _rates_text(d: dict[str, Any]) -> str:
+    return f"{_fmt(d.get('detection_rate_0p5s'))} / {_fmt(d.get('detection_rate_1s'))}"
+
+
+def print_table(res: dict[str, Any]) -> None:
+    """The human-readable summary with PASS/MISS against the targets (never an exit code),
+    then what each ICC figure is."""
     soc = res["soc"]
     icc = res["icc"]
-    assert isinstance(soc, dict) and isinstance(icc, dict)
     rows: list[tuple[str, str, str, str]] = []
 
     def add(label: str, value: str, target: str = "", ok: bool | None = None) -> None:
         rows.append((label, value, target, "" if ok is None else _mark(ok)))
 
+    if "error" in soc:
+        add("SOC section failed", str(soc["error"])[:60])
+    else:
+        _soc_rows(soc, add)
+    _icc_rows(icc, add)
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    print(f"{'metric'.ljust(w0)}  {'value'.rjust(w1)}  {'target':>10}  result")
+    for a, b, c, d in rows:
+        print(f"{a.ljust(w0)}  {b.rjust(w1)}  {c:>10}  {d}")
+    _icc_legend(icc)
+
+
+def _soc_rows(soc: dict[str, Any], add: Callable[..., None]) -> None:
     add("SOC RMSE, all cells (%)", _fmt(soc["rmse_pct"]), "<= 1", soc["rmse_pct"] <= 1.0)
     add("SOC RMSE, pack mean (%)", _fmt(soc["pack_rmse_pct"]))
     add("SOC RMSE, worst cell (%)", _fmt(soc["worst_cell_rmse_pct"]))
@@ -563,35 +508,87 @@ def print_table(res: dict[str, object]) -> None:
         add(f"  {name}: cells < 2 % within 300 s", _fmt(c["cells_converged_within_300s"]))
     cost = soc["step_cost_us_all_cells"]
     add("DEKF step, 108 cells (us)", _fmt(cost, ".0f"), "< 1000", cost < 1000.0)
-    blocks = (
-        ("ICC default (BQ76940, 4 Hz)", icc),
-        ("ICC fast monitor (20 Hz)", icc["fast_monitor_20hz"]),
+    if "pybamm_rmse_pct" in soc:
+        add("SOC vs PyBaMM cell, RMSE (%)", _fmt(soc["pybamm_rmse_pct"]))
+    elif "pybamm_skipped" in soc or "pybamm_error" in soc:
+        add("SOC vs PyBaMM cell", "skipped" if "pybamm_skipped" in soc else "failed")
+
+
+def _icc_rows(icc: dict[str, Any], add: Callable[..., None]) -> None:
+    noise_mv = 1e3 * float(icc["setup"]["chain"]["noise_v"])
+    t = TARGETS
+    v = icc["detection_rate_0p5s"]
+    add(f"ICC <= 1 ohm, that cell flagged <= 0.5 s ({noise_mv:.3g} mV)", _fmt(v), ">= 0.95",
+        _ge(v, t["icc_detection_rate_0p5s"]))
+    v = icc["detection_rate"]
+    add("ICC <= 1 ohm, that cell flagged <= 1 s", _fmt(v), ">= 0.95",
+        _ge(v, t["icc_detection_rate"]))
+    add("  latency p50 / p95 (s)",
+        f"{_fmt(icc['latency_s_p50'])} / {_fmt(icc['latency_s_p95'])}")
+    for ph, d in icc["by_phase_small"].items():
+        add(f"  {ph}: <= 0.5 s / <= 1 s  (n {d['n']})", _rates_text(d))
+    v = icc["first_conversion_rate_0p05"]
+    add("ICC 0.05 ohm flagged at the first conversion", _fmt(v), ">= 0.95",
+        _ge(v, t["icc_first_conversion_rate_0p05"]))
+    for r, d in icc["by_resistance"].items():
+        add(f"  {r} ohm: <= 0.5 s / <= 1 s  (n {d['n']})", _rates_text(d))
+        add("    latency p50 / p95 (s), wrong cell first",
+            f"{_fmt(d['latency_s_p50'])} / {_fmt(d['latency_s_p95'])}, {d['wrong_cell_first']}")
+        worst = [(ph, e) for ph, e in d["by_phase"].items()
+                 if e["detection_rate_0p5s"] < 1.0]
+        for ph, e in worst:
+            add(f"    {ph}: <= 0.5 s / <= 1 s  (n {e['n']})", _rates_text(e))
+    cold = icc["cold_start"]
+    add(f"ICC cold start (short < {cold['injection_window_s'][1]:g} s after boot), <= 1 ohm",
+        _rates_text(cold))
+    for r, d in cold["by_resistance"].items():
+        add(f"  {r} ohm: <= 0.5 s / <= 1 s  (n {d['n']})", _rates_text(d))
+    add("  0.05 ohm at the first conversion", _fmt(cold["first_conversion_rate_0p05"]))
+    fa, hours = icc["false_alarms"], icc["false_alarm_hours"]
+    add("ICC false alarms / healthy hours", f"{fa} / {hours:.1f}",
+        f"0 / >= {t['icc_nominal_hours']:g}",
+        fa == t["icc_false_alarms"] and hours >= t["icc_nominal_hours"] - 1e-9)
+    for kind, d in icc["false_alarms_by_profile"].items():
+        add(f"  {kind} profile: false alarms / hours, worst z",
+            f"{d['false_alarms']} / {d['hours']:.1f}, {_fmt(d['worst_z'])}")
+    add("  worst step statistic, healthy (flags below -6.5)", _fmt(icc["worst_z_healthy"]))
+    add("  flags in the fault runs' warm-ups / monitor-hours",
+        f"{icc['warmup_false_alarms']} / {icc['warmup_monitor_hours']:.2f}")
+    at1 = icc["noise_curve"].get("1", {}).get("pooled", {}).get("detection_rate_1s")
+    add("ICC 1 and 0.5 ohm <= 1 s at 1 mV noise", _fmt(at1), ">= 0.95",
+        _ge(at1, t["icc_detection_rate_1s_at_1mV"]))
+    for mv, pt in icc["noise_curve"].items():
+        tag = " (model)" if pt.get("model_datasheet") else ""
+        add(f"  noise {mv} mV{tag}: 1 ohm | 0.5 ohm, <= 0.5 s / <= 1 s",
+            f"{_rates_text(pt['1'])} | {_rates_text(pt['0.5'])}")
+    for ms, pt in icc["misalignment_curve"].items():
+        add(f"  current {ms} ms late: 1 ohm | 0.5 ohm; false alarms / h",
+            f"{_rates_text(pt['1'])} | {_rates_text(pt['0.5'])}; "
+            f"{pt['false_alarms']} / {pt['healthy_hours']:.2f}")
+
+
+def _icc_legend(icc: dict[str, Any]) -> None:
+    s = icc["setup"]
+    print(
+        "\nICC figures (firmware MonitorShortDetector on bench.bms_chain.PackChain):\n"
+        f"  rates: share of seeds whose shorted cell is the one flagged within 0.5 s / 1 s "
+        f"of the injection; {icc['seeds']} warm seeds, phases in turn, each seed with every "
+        "resistance from the same state\n"
+        "  drive = launch incl. its ramp, coast, brake = regen incl. its ramp, rest = "
+        "standstill; injected in the 2nd or 3rd pod run\n"
+        f"  latency p50/p95 over all seeds, a miss counting as beyond the {s['observe_s']:g} s "
+        "observation ('-': the percentile is a miss)\n"
+        "  wrong cell first: another cell of the monitor flagged before the shorted one (it "
+        "latches: a miss)\n"
+        "  first conversion: flagged by the end of the first cycle whose slot window for "
+        "that cell starts after the short\n"
+        f"  false alarms: flags on {s['healthy_runs']} healthy runs of "
+        f"{s['healthy_run_s']:g} s, each from a cold boot, bench and nominal-like (87 A, hard "
+        "cut) profiles in turn\n"
+        f"  noise / misalignment curves: the first {s['curve_seeds']} warm scenarios with "
+        "1 and 0.5 ohm; 'pooled' = both resistances; misalignment false alarms on "
+        f"{s['misalign_healthy_s_per_profile']:g} s of each profile per point"
     )
-    for label, blk in blocks:
-        rate = blk["detection_rate"]
-        add(f"{label}: short <= 1 ohm flagged <= 1 s", _fmt(rate), ">= 0.95", rate >= 0.95)
-        add(
-            "  latency p50 / p95 (s)",
-            f"{_fmt(blk['latency_s_p50'])} / {_fmt(blk['latency_s_p95'])}",
-        )
-        for r, d in blk["per_resistance_ohm"].items():
-            add(
-                f"  {r} ohm: flagged <= 1 s / <= 20 s",
-                f"{_fmt(d['detection_rate'])} / {_fmt(d['detected_within_observation'])}",
-            )
-        ok = blk["false_alarms"] == 0 and blk["nominal_hours"] >= TARGETS["icc_nominal_hours"]
-        add(
-            "  false alarms / nominal hours",
-            f"{blk['false_alarms']} / {blk['nominal_hours']:.1f}",
-            "0 / >= 10",
-            ok,
-        )
-        add("  wrong-cell flags in fault runs", str(blk["wrong_cell_flags_in_fault_runs"]))
-    w0 = max(len(r[0]) for r in rows)
-    w1 = max(len(r[1]) for r in rows)
-    print(f"{'metric'.ljust(w0)}  {'value'.rjust(w1)}  {'target':>10}  result")
-    for a, b, c, d in rows:
-        print(f"{a.ljust(w0)}  {b.rjust(w1)}  {c:>10}  {d}")
 
 
 if __name__ == "__main__":

@@ -197,21 +197,23 @@ def test_telemetry_csv_has_the_new_columns_with_finite_values(
     t = c["t_s"]
     assert np.allclose(np.diff(t), 0.01, atol=1e-6)
     assert t[-1] == pytest.approx(DURATION_S - 0.01, abs=1e-6)
-    after_first_bms_cycle = t >= 1.0
+    # the first conversion comes 250-500 ms after the monitors are probed, and SOC starts
+    # from the mean of four rest readings (docs/bms.md): 1.5 s holds every column
+    after_first_bms_cycle = t >= 1.5
     for col in ("x_true_m", "v_est_mps", "soc_est_mean_pct", "soc_est_min_pct",
                 "soc_est_max_pct", "soc_true_mean_pct", "cell_v_true_min_v",
-                "cell_v_true_max_v", "pack_current_a", "icc_threshold", "bus_load_pct",
-                *per_node):
+                "cell_v_true_max_v", "pack_current_a", "bus_load_pct", *per_node):
         assert np.isfinite(c[col][after_first_bms_cycle]).all(), col
+    # the paper's ICC is a reported statistic: it has no decision threshold any more
+    # (internal shorts are the step test's, docs/cell_faults.md)
+    assert np.isnan(c["icc_threshold"]).all()
     assert (c["soc_est_min_pct"] <= c["soc_est_mean_pct"] + 1e-9)[after_first_bms_cycle].all()
     assert (c["soc_true_mean_pct"][after_first_bms_cycle] > 0).all()
     assert (c["soc_true_mean_pct"] <= 100).all()
     assert (c["cell_v_true_min_v"] <= c["cell_v_true_max_v"])[after_first_bms_cycle].all()
     # the pod launches at 2 s and draws current
     assert c["v_true_mps"][-1] > 5.0 and c["pack_current_a"].max() > 10.0
-    # the detector's threshold lies between its rest and moving values; ICC is in [-1, 1]
-    assert ((c["icc_threshold"] >= 0.3 - 1e-9) & (c["icc_threshold"] <= 0.6 + 1e-9))[
-        after_first_bms_cycle].all()
+    # ICC is in [-1, 1]
     icc = c["icc_min"][np.isfinite(c["icc_min"])]
     assert icc.size and ((icc >= -1) & (icc <= 1)).all()
     assert (c["icc_min_gate_open"][np.isfinite(c["icc_min_gate_open"])]

@@ -113,24 +113,31 @@ class BalancingPolicy:
         values: np.ndarray,
         temperatures_c: np.ndarray | float,
         current_a: float,
+        exclude: np.ndarray | None = None,
     ) -> np.ndarray:
         """Boolean mask of the cells to bleed now.
 
         ``values``: per-cell voltages (V) or SOCs, matching the config thresholds;
         ``temperatures_c``: per-cell temperatures, or one value for the whole pack (NaN
-        counts as too hot); ``current_a``: pack current (A, + = discharge)."""
+        counts as too hot); ``current_a``: pack current (A, + = discharge); ``exclude``:
+        cells under suspicion (a cell-fault detector's), which are neither bled nor the
+        level the others are bled down to: a cell dropping because it drains into an
+        internal short must not pull its healthy neighbours after it."""
         cfg = self.config
         v = np.asarray(values, dtype=float)
         if v.shape != (self.n_cells,):
             raise ValueError(f"expected {self.n_cells} values, got shape {v.shape}")
         temps = np.broadcast_to(np.asarray(temperatures_c, dtype=float), v.shape)
         mask = np.zeros(self.n_cells, dtype=bool)
-        if not self.allowed(current_a) or not np.all(np.isfinite(v)):
+        keep = np.ones(self.n_cells, dtype=bool) if exclude is None else ~np.asarray(
+            exclude, dtype=bool)
+        if not self.allowed(current_a) or not np.all(np.isfinite(v)) or not keep.any():
             self._mask = mask
             return mask.copy()
-        excess = v - float(np.min(v))
+        excess = v - float(np.min(v[keep]))
         cool = temps < cfg.max_temp_c  # NaN compares False: unknown is not cool
         wanted = ((excess > cfg.start_delta) | (self._mask & (excess > cfg.stop_delta))) & cool
+        wanted &= keep
         for g in self.groups:
             pos = np.flatnonzero(wanted[g])  # positions inside the group
             if pos.size == 0:

@@ -16,10 +16,22 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from firmware.bms.balancing import BalancingPolicy, make_groups
-from firmware.bms.icc import IccDetector
-from firmware.bms.soc_dekf import DekfConfig, SocDekf
+from firmware.bms.cell_model import LV_CELL
+from firmware.bms.icc import RingIcc
+from firmware.bms.ocv_lfp import OcvCurve
+from firmware.bms.short_detector import MonitorShortDetector
+from firmware.bms.slot_current import CurrentHistory, slot_of_input
+from firmware.bms.soc_dekf import DekfConfig, SocDekf, config_for
+from firmware.bms.soh import SohTracker
 from firmware.runtime.node import Node, NodeConfig
-from firmware.runtime.topic_types import CellState, IccUpdate, PowerStatus, SocState
+from firmware.runtime.topic_types import (
+    CellState,
+    IccUpdate,
+    PowerStatus,
+    SocReport,
+    SocState,
+    SohState,
+)
 
 FAULT_BIT = {"OV": 0, "UV": 1, "OCD": 2, "SCD": 3, "OT": 4, "ICC": 5, "CRC": 6, "LOST": 7,
              "LIMIT": 8}
@@ -49,11 +61,14 @@ class PowerNode(Node):
         #: first) means the supervisor is gone or the bus is jammed: the HV side fails safe
         contactor_cmd_timeout_s: float = Field(1.0, gt=0.0, le=60.0)
         #: the LV pack (BQ76920): its cells and the SOC filter's nominal model of one cell
-        #: (the fitted 10 Ah cells)
+        #: (defaults: the LV sample cell's characterisation, firmware.bms.cell_model.LV_CELL)
         lv_cells: int = Field(4, ge=3, le=5)
-        lv_cell_capacity_ah: float = Field(10.0, gt=0.0, le=1000.0)
-        lv_cell_r0_ohm: float = Field(3.5e-3, gt=0.0, le=1.0)
-        lv_cell_r1_ohm: float = Field(1.8e-3, gt=0.0, le=1.0)
+        lv_cell_capacity_ah: float = Field(LV_CELL.capacity_ah, gt=0.0, le=1000.0)
+        lv_cell_r0_ohm: float = Field(LV_CELL.r0_ohm, gt=0.0, le=1.0)
+        lv_cell_r1_ohm: float = Field(LV_CELL.r1_ohm, gt=0.0, le=1.0)
+        lv_cell_r2_ohm: float = Field(LV_CELL.r2_ohm, gt=0.0, le=1.0)
+        lv_cell_tau1_s: float = Field(LV_CELL.tau1_s, gt=0.0, le=1e4)
+        lv_cell_tau2_s: float = Field(LV_CELL.tau2_s, gt=0.0, le=1e5)
 
         @model_validator(mode="after")
         def _monitors_whole(self) -> PowerNode.Config:
@@ -68,6 +83,9 @@ class PowerNode(Node):
     cfg: Config
     TASKS = (  # name, Hz, budget us, phase, method
         ("bms", 4, 2000, "logic", "_bms_and_publish"),
+        # every monitor's conversion is tested as soon as it is collected (each BQ76940
+        # converts at its own phase), with the current over each cell's slot
+        ("cells", 100, 1500, "logic", "_test_conversions"),
         ("contactor", 50, 100, "logic", "_drive_contactor"),
         ("send_pack", 10, 200, "tx", "_send_pack"),
         ("send_cells", 50, 200, "tx", "_send_cell_block"),
@@ -90,19 +108,35 @@ class PowerNode(Node):
         self.cell_v = np.full(self.hv_cells, np.nan)
         self.cell_t_ns = np.zeros(len(self.monitors), dtype=np.int64)
         self.cell_temps = np.full(len(self.monitors) * 3, np.nan)
-        self.soc_filter = SocDekf(self.hv_cells, initial_soc=0.5)
-        self.icc = IccDetector(self.hv_cells)
+        self.soc_filter = SocDekf(self.hv_cells, DekfConfig(), initial_soc=0.5)
+        self.soh = SohTracker(self.hv_cells)
+        self.soc_rest_v: list[np.ndarray] = []  # the first readings, averaged to start SOC
+        self.soc_pack_reported = float("nan")
+        self.soc_i_prev = 0.0
+        # the paper's ICC (Li & Wang 2018) kept as a reported statistic over the pack ring,
+        # on the voltages with each cell's modelled deviation removed
+        self.icc = RingIcc(self.hv_cells, window=20)
+        self.compensated_v = np.full(self.hv_cells, np.nan)
+        self.short_dets = [MonitorShortDetector(self.per_monitor) for _ in self.monitors]
+        self.cell_slot = np.array([self._slots_of(m) for m in self.monitors])
+        self.current_hist = CurrentHistory()
+        self.conversion_seen: list[int | None] = [None] * len(self.monitors)
+        self.suspect = np.zeros(self.hv_cells, dtype=bool)
+        self.z_min_seen = 0.0
+        self.conversions_tested = 0
+        self.conversions_unaligned = 0
+        self.connection_cells: list[int] = []
+        self._connection_seen = [0] * len(self.monitors)
         self.balancer = BalancingPolicy(self.hv_cells, groups=make_groups(
             self.hv_cells, cells_per_group=5, group_starts=self._group_starts()))
         self.balance_cycle = 0
         self.balance_errors = 0
-        self.icc_due_ns = 0
-        self.icc_last_ns: int | None = None
         self.icc_flag_methods: dict[int, str] = {}
         self.soc_initialised = False
-        self.lv_soc_filter = SocDekf(c.lv_cells, DekfConfig(
-            capacity_ah=c.lv_cell_capacity_ah, r0_ohm=c.lv_cell_r0_ohm,
-            r1_ohm=c.lv_cell_r1_ohm), initial_soc=0.5)
+        self.lv_soc_filter = SocDekf(c.lv_cells, config_for(
+            LV_CELL, capacity_ah=c.lv_cell_capacity_ah, r0_ohm=c.lv_cell_r0_ohm,
+            r1_ohm=c.lv_cell_r1_ohm, r2_ohm=c.lv_cell_r2_ohm, tau1_s=c.lv_cell_tau1_s,
+            tau2_s=c.lv_cell_tau2_s), initial_soc=0.5, ocv=OcvCurve(LV_CELL.ocv_points))
         self.lv_initialised = False
         self.fault_bits = 0
         self.flagged_cell = 255
@@ -208,7 +242,7 @@ class PowerNode(Node):
             idx = int(np.argmax(v)) if vmax > self.cell_ov_v else int(np.argmin(v))
             self._fault("LIMIT", idx, t_ns, "cell_voltage_limit")
         if coherent:
-            self._run_icc(v, t_ns)
+            self._icc_statistic(t_ns)
             self._balance(v, t_ns)
             self._step_soc(v, t_ns)
         lv = self.topics.get("bq_lv")
@@ -239,17 +273,45 @@ class PowerNode(Node):
         self.topics.publish("power.status", PowerStatus(bool(self.contactor_cmd),
                                                         int(self.fault_bits)), t_ns)
 
+    #: coherent readings averaged before SOC starts (one second of the BQ769x0's 4 Hz)
+    SOC_INIT_READINGS = 4
+
     def _step_soc(self, v: np.ndarray, t_ns: int) -> None:
-        """SOC: start from the rest voltages, then the dual EKF every cycle (a skipped cycle
-        only makes the next step longer)."""
+        """SOC: start from the mean of the first ``SOC_INIT_READINGS`` rest voltages (the
+        filter's ``init_from_rest_voltages``: the rest current is not taken from the current
+        sensor), then the dual EKF every cycle (a skipped cycle only makes the next step
+        longer); SOH from its parameter filter; ``power.soc_report`` carries what the node
+        reports (the weakest cell's lower bound) and ``power.soh`` the cells' health."""
+        filt = self.soc_filter
+        charge_ah = 0.0
         if not self.soc_initialised:
-            self.soc_filter.init_from_rest_voltages(v)
+            self.soc_rest_v.append(np.array(v, dtype=float))
+            if len(self.soc_rest_v) < self.SOC_INIT_READINGS:
+                self.soc_i_prev = self.current_a
+                self.last_soc_t = t_ns
+                return
+            filt.init_from_rest_voltages(np.mean(self.soc_rest_v, axis=0),
+                                         readings=len(self.soc_rest_v))
+            self.soc_rest_v = []
             self.soc_initialised = True
         else:
             dt = (t_ns - (self.last_soc_t or t_ns)) * 1e-9
             if dt > 0:
-                self.soc_filter.step(v, self.current_a, dt)
+                # the monitors' voltages come from a conversion inside the last cycle, the
+                # current is this instant's: the cycle's mid-point current matches them better
+                i_mid = 0.5 * (self.current_a + self.soc_i_prev)
+                filt.step(v, i_mid, dt, mean_current_a=i_mid)
+                charge_ah = i_mid * dt / 3600.0
+        self.soc_i_prev = self.current_a
         self.last_soc_t = t_ns
+        low = filt.soc_lower()
+        self.soc_pack_reported = float(np.min(low))
+        self.topics.publish("power.soc_report", SocReport(
+            low, filt.soc_std, self.soc_pack_reported), t_ns)
+        rep = self.soh.update(filt, t_ns, charge_ah)
+        self.topics.publish("power.soh", SohState(
+            rep.r0_ohm, rep.resistance_rel, rep.capacity_ah, rep.capacity_rel,
+            rep.flags), t_ns)
 
     def _group_starts(self) -> list[int]:
         """First pack cell of every BQ76940 balancing group (5 inputs per group; the cells a
@@ -276,7 +338,9 @@ class PowerNode(Node):
         per = self.per_monitor
         temps = np.repeat(np.nan_to_num(np.nanmax(
             self.cell_temps.reshape(len(self.monitors), 3), axis=1), nan=25.0), per)
-        mask = self.balancer.select(v, temps, self.current_a)
+        # a cell under suspicion is neither bled nor a target: bleeding the others down
+        # to a cell that is draining into a short would feed the short
+        mask = self.balancer.select(v, temps, self.current_a, exclude=self.suspect)
         if self.fault_bits:
             mask[:] = False  # no bleeding with a fault active: keep the evidence, save energy
         for k, m in enumerate(self.monitors):
@@ -292,32 +356,85 @@ class PowerNode(Node):
         self.balancing = mask
         self.balancing_max = max(self.balancing_max, int(mask.sum()))
 
-    def _run_icc(self, v: np.ndarray, t_ns: int) -> None:
-        """Cell-fault detection at the rate the motion context asks for (1..4 Hz: the BQ
-        ADC cycle is the ceiling); a flagged cell is an emergency with its index."""
-        self.icc.update_context(self.context["rpm"], self.context["velocity_mps"],
-                                self.context["accel_mps2"])
-        if t_ns < self.icc_due_ns:
+    def _slots_of(self, monitor: str) -> list[int]:
+        """Conversion slot of each cell of a monitor, from its driver's input wiring."""
+        drv = self.devices.get(monitor)
+        inputs = list(getattr(drv, "cell_inputs", range(1, self.per_monitor + 1)))
+        return [slot_of_input(i) for i in inputs[: self.per_monitor]]
+
+    def _test_conversions(self, t_ns: int) -> None:
+        """Every 10 ms: take the current sample into the history, then test each monitor
+        whose new conversion arrived; a flagged cell is an emergency naming it."""
+        cur = self.topics.get("current")
+        if cur is not None and getattr(cur, "current_a", None) is not None:
+            self.current_hist.add(int(getattr(cur, "t_ns", None) or self.topics.stamp(
+                "current") or t_ns), float(cur.current_a))
+        per = self.per_monitor
+        for k, m in enumerate(self.monitors):
+            s = self.topics.get(m)
+            if s is None or not getattr(s, "new_conversion", True):
+                continue
+            conv = getattr(s, "conversion_t_ns", None)
+            # without a timestamped ALERT edge the driver only brackets the conversion
+            tol = getattr(s, "conversion_tol_ns", None)
+            tol = 125_000_000 if tol is None else int(tol)
+            if conv is None:
+                conv = getattr(s, "t_ns", None) or self.topics.stamp(m)
+                self.conversions_unaligned += 1
+            if conv is None or conv == self.conversion_seen[k]:
+                continue
+            self.conversion_seen[k] = conv
+            if self.current_hist.last_t_ns is None:
+                continue
+            slot_i, cycle_i = self.current_hist.slot_means(int(conv))
+            slots = self.cell_slot[k]
+            bal = getattr(s, "cell_balancing", ())
+            v = np.asarray(s.cell_v, dtype=float)
+            if v.shape != (per,) or not np.isfinite(v).all():
+                continue
+            det = self.short_dets[k]
+            upd = det.update(v, slot_i[slots], cycle_i, conv * 1e-9,
+                             np.asarray(bal, dtype=bool) if len(bal) == per else None,
+                             current_jump_a=self.current_hist.max_jump_a(int(conv)),
+                             timing_tol_s=tol * 1e-9)
+            self.conversions_tested += 1
+            sl = slice(k * per, (k + 1) * per)
+            self.suspect[sl] = upd.suspect
+            self.compensated_v[sl] = upd.compensated_v
+            self.z_min_seen = min(self.z_min_seen, float(upd.z.min()))
+            while len(det.connection_flags) > self._connection_seen[k]:
+                f = det.connection_flags[self._connection_seen[k]]
+                self._connection_seen[k] += 1
+                # a resistance that follows the current: a connection, reported (SOH), not
+                # a short
+                self.connection_cells.append(k * per + f.cell)
+                self.log.warning("power: cell %d: its voltage follows the current (a "
+                                 "connection's resistance rising), not a short", k * per + f.cell)
+            for f in upd.new_flags:
+                cell = k * per + f.cell
+                self.icc_flag_methods[cell] = f.method
+                self.flagged_cell = cell if self.flagged_cell == 255 else self.flagged_cell
+                self.log.warning("power: cell %d flagged (%s): step %.1f mV, z %.1f",
+                                 cell, f.method, f.step_v * 1e3, f.z)
+                # a step or a drift of one cell against its own monitor's neighbours: an
+                # internal short (the absolute limits are checked in the BMS cycle)
+                self._fault("ICC", cell, t_ns, "cell_internal_short")
+
+    def _icc_statistic(self, t_ns: int) -> None:
+        """The paper's ICC over adjacent pairs on the compensated voltages, reported (the
+        decision is the step test's)."""
+        x = self.compensated_v
+        if np.isnan(x).any():
             return
-        dt = 0.25 if self.icc_last_ns is None else (t_ns - self.icc_last_ns) * 1e-9
-        self.icc_last_ns = t_ns
-        self.icc_due_ns = t_ns + int(self.icc.sample_period_s * 1e9) - 1_000_000
-        res = self.icc.update(v, self.current_a, dt)
+        self.icc.push(x)
+        icc, _cm, _d = self.icc.values()
+        ready = self.icc.ready
         self.topics.append("power.icc", IccUpdate(
-            self.clock.now_ns(), np.array(res.icc, dtype=float),
-            np.array(res.pair_gate_open, dtype=bool), float(res.threshold)), t_ns)
-        finite = res.icc[np.isfinite(res.icc)]
+            self.clock.now_ns(), np.array(icc if ready else np.full_like(icc, np.nan)),
+            np.full(self.hv_cells, ready), float("nan")), t_ns)
+        finite = icc[np.isfinite(icc)] if ready else icc[:0]
         if finite.size:
             self.icc_min = float(finite.min())
-        for f in res.new_flags:
-            self.icc_flag_methods[f.cell] = f.method
-            self.flagged_cell = f.cell if self.flagged_cell == 255 else self.flagged_cell
-            # ICC, the current-normalised residual and the differential limit all point at one
-            # cell dropping against its neighbours: an internal short; an absolute limit is a
-            # cell out of its voltage window
-            bit = "LIMIT" if f.method == "absolute" else "ICC"
-            reason = "cell_voltage_limit" if bit == "LIMIT" else "cell_internal_short"
-            self._fault(bit, f.cell, t_ns, reason)
 
     def _drive_contactor(self, t_ns: int) -> None:
         last = self.contactor_cmd_t_ns
@@ -340,7 +457,8 @@ class PowerNode(Node):
     def _send_pack(self, t_ns: int) -> None:
         v = self.cell_v
         valid = not np.isnan(v).any()
-        soc = float(np.mean(self.soc_filter.soc)) * 100.0 if self.soc_initialised else 0.0
+        # what the pack can be vouched for: the weakest cell's lower confidence bound
+        soc = self.soc_pack_reported * 100.0 if self.soc_initialised else 0.0
         self.send("BMS_PACK", {
             "hv_pack_v": float(np.nansum(v)) if valid else 0.0,
             "hv_current_a": self.current_a, "soc_pct": soc,
@@ -411,9 +529,17 @@ class PowerNode(Node):
                                and getattr(self.devices[m], "crc_errors", 0)},
                 "incoherent_cycles": self.incoherent_cycles,
                 "flag_methods": {str(k): v for k, v in self.icc_flag_methods.items()},
+                # the cell-fault detector's own record (docs/cell_faults.md)
+                "short_detector": {
+                    "conversions_tested": self.conversions_tested,
+                    "conversions_unaligned": self.conversions_unaligned,
+                    "z_min": round(self.z_min_seen, 2),
+                    "noise_mv": [round(d.noise_v * 1e3, 3) for d in self.short_dets],
+                    "connection_cells": self.connection_cells},
                 "balancing_cells_max": self.balancing_max,
                 "min_cell_v": round(self.min_cell_seen, 4),
                 "max_cell_v": round(self.max_cell_seen, 4),
                 "max_temp_c": round(self.max_temp_seen, 2),
                 "soc_pct_mean": round(float(np.mean(self.soc_filter.soc)) * 100, 3)
-                if self.soc_initialised else None}
+                if self.soc_initialised else None,
+                "soh": self.soh.summary()}

@@ -9,6 +9,10 @@ Two outcome classes (docs/scenarios.md says why for each kind):
   the planned stop point, contactors closed), nothing declared an emergency, and the fault
   was still noticed: the record carries a detection time from the node's health watch,
   the estimator's missed strips or the receivers' counter gaps (``evidence_t_s``).
+- reported: a cell's state of health (an aged cell, a loosening tab). The power node's SOH
+  report names the cell (``expect.soh_flags``, the record's ``evidence_t_s``), and the
+  cell-fault detector never takes it for an internal short: no emergency, the run ends
+  normally.
 
 Each scenario runs once per session (``conftest.run_builtin``; the safety-chain tests share
 the runs).
@@ -22,6 +26,7 @@ from harness.scenario import FAULT_KINDS, builtin_names, load_scenario
 
 EMERGENCY_STOP = "emergency stop"
 DEGRADED = "degraded but completed"
+REPORTED = "reported"
 
 #: the outcome safety needs for each fault kind (decided here, checked against the scenario
 #: file's own expectations and against the run)
@@ -41,6 +46,8 @@ OUTCOME = {
     "can_bus_off": EMERGENCY_STOP,
     "can_frame_loss": DEGRADED,
     "motor_controller_silent": EMERGENCY_STOP,
+    "cell_aged": REPORTED,
+    "tab_loosening": REPORTED,
 }
 
 
@@ -53,10 +60,14 @@ def test_every_fault_kind_has_an_outcome_and_a_builtin_scenario() -> None:
         assert [f.kind for f in sc.faults] == [kind], kind
         assert sc.description.strip(), kind
         # the scenario file says the same as the matrix, and bounds its detection latency
-        assert sc.expect.emergency is (OUTCOME[kind] == EMERGENCY_STOP), kind
         assert sc.expect.max_detection_latency_s is not None, kind
         assert sc.expect.standstill is True, kind
-        assert sc.expect.contactors_open is (OUTCOME[kind] == EMERGENCY_STOP), kind
+        if OUTCOME[kind] == REPORTED:
+            assert sc.expect.emergency is False, kind
+            assert sc.expect.soh_flags, kind
+        else:
+            assert sc.expect.emergency is (OUTCOME[kind] == EMERGENCY_STOP), kind
+            assert sc.expect.contactors_open is (OUTCOME[kind] == EMERGENCY_STOP), kind
         # as short as shows the behaviour: CI runs every one of them
         assert sc.duration_s <= 40, kind
 
@@ -75,7 +86,13 @@ def test_fault_scenario_outcome(kind: str, builtin_run) -> None:
     assert 0.0 <= latency <= sc.expect.max_detection_latency_s, f
     # the pod stands still at the end whatever the class (truth, not the firmware's belief)
     assert abs(s["final_speed_mps"]) <= 0.05
-    if OUTCOME[kind] == EMERGENCY_STOP:
+    if OUTCOME[kind] == REPORTED:
+        assert f["evidence_t_s"] is not None
+        flags = s["node_detail"]["power"]["soh"]["flags"]
+        assert [fl["cell"] for fl in flags] == [int(f["target"].removeprefix("hv:"))]
+        # never taken for a short
+        assert s["emergency"]["triggered"] is False and s["final_state"] == "stopped"
+    elif OUTCOME[kind] == EMERGENCY_STOP:
         assert s["emergency"]["triggered"] is True
         assert f["emergency_t_s"] is not None and f["brake_cmd_t_s"] is not None
         assert f["injected_t_s"] <= f["detected_t_s"] <= f["emergency_t_s"] \
