@@ -41,7 +41,6 @@ import argparse
 import dataclasses
 import hashlib
 import importlib
-import inspect
 import json
 import math
 import os
@@ -395,13 +394,7 @@ def main(argv: list[str] | None = None) -> int:
     cache = out.with_name(out.stem + ".runs.jsonl")
     if args.fresh and cache.exists():
         cache.unlink()
-    # what a kept run depends on: the sources above but this file, whose report may change
-    # without changing a run, for which the load profile stands
-    own = str(Path(__file__).resolve().relative_to(Path(__file__).resolve().parent.parent))
-    deps = {k: v for k, v in sources.items() if k != own}
-    deps["pod_profile"] = hashlib.sha256(
-        (inspect.getsource(Profile) + inspect.getsource(pod_profile)).encode()).hexdigest()[:12]
-    digest = hashlib.sha256(json.dumps(deps, sort_keys=True).encode()).hexdigest()[:16]
+    digest = sb.computation_digest()
     print(f"bms bench: {len(jobs)} jobs on {args.workers} workers"
           f"{' (quick)' if args.quick else ''}", file=sys.stderr, flush=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -439,6 +432,7 @@ def main(argv: list[str] | None = None) -> int:
             "cpu_s": icc["cpu_s"],
             "sources_sha256_12": sources,
             "runs_cache": str(cache),
+            "runs_digest": digest,
             "jobs_from_cache": stats.get("from_cache", 0),
             "jobs_run": stats.get("run", 0),
         },
@@ -584,7 +578,8 @@ def _icc_legend(icc: dict[str, Any]) -> None:
         "that cell starts after the short\n"
         f"  false alarms: flags on {s['healthy_runs']} healthy runs of "
         f"{s['healthy_run_s']:g} s, each from a cold boot, bench and nominal-like (87 A, hard "
-        "cut) profiles in turn\n"
+        "cut) profiles in turn; the pod parks (0 A) from its next run once the lowest cell is "
+        f"under {100 * icc.get('healthy_soc_floor', 0.1):g} % SOC\n"
         f"  noise / misalignment curves: the first {s['curve_seeds']} warm scenarios with "
         "1 and 0.5 ohm; 'pooled' = both resistances; misalignment false alarms on "
         f"{s['misalign_healthy_s_per_profile']:g} s of each profile per point"

@@ -26,7 +26,8 @@ What is measured:
 * ``false_alarms``: flags in healthy runs of one hour each, each from a cold boot, the bench
   profile (``pod_profile``) and a nominal-like one (87 A launch rising with speed, hard cut
   to idle) in turn; ``worst_z_healthy``: the most negative step statistic seen in them (the
-  detector flags below -6.5 with a step over 1 mV).
+  detector flags below -6.5 with a step over 1 mV). An hour of the bench profile would empty
+  the pack: once the lowest cell is under ``HEALTHY_SOC_FLOOR`` the pod stays parked.
 * ``noise_curve`` / ``misalignment_curve``: 1 and 0.5 ohm against the cell-ADC noise and
   against a constant error of the conversion time the firmware assumes for the current
   (what a late ALERT timestamp does), on the first seeds of the main campaign (the same
@@ -70,6 +71,10 @@ COLD_WINDOW_S = 20.0
 #: how long after the injection a flag is waited for
 OBSERVE_S = 5.0
 PROFILE_KINDS = ("bench", "nominal")
+#: a healthy hour of the bench profile takes ~16-22 Ah of the cells' 25 Ah: once the lowest
+#: cell is under this SOC the pod is parked (rest, 0 A) from its next run on, as it would be
+#: at the low-SOC cut-off, instead of driving an empty pack
+HEALTHY_SOC_FLOOR = 0.10
 _TOL_S = 1e-6
 # seed families (each job's generators are seeded from these and its own number)
 _TAG = {"warm": 101, "cold": 102, "healthy": 103, "misalign_healthy": 104}
@@ -286,27 +291,73 @@ def run_fault_case(kind: str, seed: int, noise_v: float, misalign_ms: float,
 def run_healthy(family: str, kind: str, seed: int, duration_s: float, noise_v: float,
                 misalign_ms: float) -> dict[str, Any]:
     """A healthy pack from a cold boot through ``duration_s`` of one profile: every flag is
-    a false alarm."""
+    a false alarm. The pod is parked at ``HEALTHY_SOC_FLOOR``."""
     t0 = time.process_time()
     rng = np.random.default_rng([_TAG[family], seed])
     prof = healthy_profile(kind, rng, duration_s)
-    soc0 = float(rng.uniform(0.85, 0.95))  # an hour of the bench profile takes ~16 Ah of 25
+    soc0 = float(rng.uniform(0.85, 0.95))
     chain = PackChain(_CHAIN_BASE[family] + seed,
                       ChainConfig(noise_v=noise_v, misalign_ms=misalign_ms, soc0=soc0))
     soc_start = float(np.mean(chain.pack.true_soc()))
-    for i_a in prof.current_a:
-        chain.step(float(i_a))
+    cur = prof.current_a.copy()
+    starts = set(prof.run_starts)
+    low = False
+    parked_k: int | None = None
+    min_soc_at: list[float] = []  # the lowest cell's SOC at each flag
+    n_flags = 0
+    for k in range(len(cur)):
+        if k % 100 == 0 and not low:
+            low = float(chain.pack.true_soc().min()) < HEALTHY_SOC_FLOOR
+        if low and parked_k is None and k in starts:
+            parked_k = k
+            cur[k:] = 0.0
+        chain.step(float(cur[k]))
+        if len(chain.flags) > n_flags:
+            n_flags = len(chain.flags)
+            min_soc_at.append(float(chain.pack.true_soc().min()))
     labels = phase_labels(prof)
+    if parked_k is not None:
+        labels[parked_k:] = "rest"
     flags = []
-    for f in chain.flags:
+    for f, soc_f in zip(chain.flags, min_soc_at, strict=True):
         k = min(len(labels) - 1, max(0, int(round(f.t_s / DT_S)) - 1))
         flags.append({**dataclasses.asdict(f), "phase": str(labels[k]),
-                      "current_a": float(prof.current_a[k])})
+                      "current_a": float(cur[k]), "min_cell_soc": soc_f})
     return {
-        "family": family, "kind": kind, "seed": seed, "hours": len(prof.current_a) * DT_S
-        / 3600.0, "flags": flags, "z_min": chain.z_min, "soc_start": soc_start,
-        "soc_end": float(np.mean(chain.pack.true_soc())), "cpu_s": time.process_time() - t0,
+        "family": family, "kind": kind, "seed": seed, "hours": len(cur) * DT_S / 3600.0,
+        "flags": flags, "z_min": chain.z_min, "soc_start": soc_start,
+        "soc_end": float(np.mean(chain.pack.true_soc())),
+        "min_cell_soc_end": float(chain.pack.true_soc().min()),
+        "parked_at_s": None if parked_k is None else parked_k * DT_S,
+        "cpu_s": time.process_time() - t0,
     }
+
+
+def computation_digest(extra: Sequence[Path] = ()) -> str:
+    """What a kept result depends on: the source of every function and constant of this
+    module that computes one, the detector, the slot currents, the chain, the battery model
+    and the load profile (``extra``: more files). A change to the figures or the report
+    leaves it alone."""
+    import hashlib
+    import inspect
+
+    import firmware.bms.short_detector as det_mod
+    import firmware.bms.slot_current as slot_mod
+    import sim_backend.battery as battery
+    from bench import bms_bench, bms_chain
+
+    h = hashlib.sha256()
+    for obj in (phase_labels, nominal_profile, healthy_profile, Scenario, fault_scenario,
+                first_conversion_deadline_s, run_fault_case, run_healthy,
+                bms_bench.Profile, bms_bench.pod_profile):
+        h.update(inspect.getsource(obj).encode())
+    h.update(repr((DT_S, PHASES, COLD_WINDOW_S, HEALTHY_SOC_FLOOR, sorted(_TAG.items()),
+                   sorted(_CHAIN_BASE.items()))).encode())
+    files = [Path(m.__file__) for m in (det_mod, slot_mod, bms_chain)]
+    files += sorted(Path(battery.__file__).parent.glob("*.py")) + list(extra)
+    for f in files:
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 # ---------------------------------------------------------------------------- jobs
@@ -610,9 +661,10 @@ def summarise(sizes: Sizes, res: dict[tuple[Any, ...], Any]) -> dict[str, Any]:
             [r for r in healthy if r["kind"] == kind]) for kind in PROFILE_KINDS},
         "false_alarm_events": events[:50],
         "worst_z_healthy": fa["worst_z"],
-        "healthy_runs": [{k: r[k] for k in ("kind", "seed", "hours", "z_min", "soc_start",
-                                             "soc_end")} | {"flags": len(r["flags"])}
-                         for r in healthy],
+        "healthy_runs": [{k: r.get(k) for k in ("kind", "seed", "hours", "z_min", "soc_start",
+                                                 "soc_end", "min_cell_soc_end", "parked_at_s")}
+                         | {"flags": len(r["flags"])} for r in healthy],
+        "healthy_soc_floor": HEALTHY_SOC_FLOOR,
         "wrong_cell_flags_in_fault_runs": main["wrong_cell_first"],
         "warmup_false_alarms": warm_flags,
         "warmup_monitor_hours": warm_hours,
