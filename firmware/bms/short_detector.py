@@ -24,17 +24,11 @@ Why this shape (the physics, worked out on the pod's LFP cells, R0 about 1.3 mOh
   the cycle's mean current with a nominal resistance (``skew_ohm``), and the model's last
   coefficient learns what the cell's own resistance leaves of the skew.
 * No arming gate: at a cold start the model knows nothing, and that is in P. The step test
-  fits, over the window of the last ``pre_window`` + m residuals (m = 1..4, and 6 and 8 so
-  that a step the first conversions could not yet separate stays visible), a step in the
-  last m, a line, and a correction of each load coefficient with the cell's own covariance
-  P (plus ``model_floor_v``) as its prior: a generalised likelihood ratio. A coefficient
-  error shows in the window as the regressor's shape (a decay after a cut, a ramp), a
-  short as a discontinuity; the fit removes the first and pays for what the two share in
-  the step's variance. An unlearnt resistance therefore cannot fire on a current step; it
-  only makes the test less sensitive while it is unknown. (The earlier test, the step
-  against a line widened by u^T P u for the regressor's move between the two windows, is
-  kept as ``step_test="line"``: it charges every coefficient error in full, which after a
-  cut from 200 A left a 1 ohm short under z = -1.)
+  compares the mean of the last m residuals (m = 1..4) with a line fitted to the
+  ``pre_window`` before them, so an unknown offset cancels; its variance holds the noise,
+  the line's leverage and u^T P u, u being how far the regressor moved between the two
+  windows: an unlearnt resistance cannot fire on a current step, it only makes the test
+  less sensitive until learnt.
 * The noise is measured on line (the robust spread of the residuals' first differences,
   pooled over the monitor's cells, since they share one ADC), starting from a conservative
   prior. The cells of a group being balanced are converted over 12.5 ms instead of 50 ms
@@ -83,9 +77,6 @@ class ShortDetectorConfig:
     min_step_v: float = 1.0e-3
     #: conversions after the step that are averaged (m = 1..post_max)
     post_max: int = 4
-    #: longer post windows also tested (a step the first conversions could not yet tell
-    #: from a current change stays visible while these cover it)
-    post_extra: tuple[int, ...] = (6, 8)
     #: conversions before them the reference line is fitted to
     pre_window: int = 24
     #: the reference line's slope is clipped to this (a noisy slope must not extrapolate)
@@ -143,7 +134,7 @@ class ShortDetectorConfig:
     #: the model is worst right after a current change (the RC shape, the current sensor's
     #: own lag, the slot-window edges): the test's variance gains (this * |I - LP(I)|)^2,
     #: LP with ``transient_tau_s``
-    transient_ohm: float = 2.5e-6
+    transient_ohm: float = 2.0e-5
     transient_tau_s: float = 2.0
     #: a current sample's time against the cell's slot window is known to one sample
     #: period (10 ms of a 50 ms slot): a change J between two samples leaves a slot mean
@@ -153,14 +144,6 @@ class ShortDetectorConfig:
     sample_period_s: float = 0.01
     #: a conversion gap longer than this restarts the test windows (the history is stale)
     max_gap_s: float = 1.0
-    #: the step test: "joint" (the step, a line and a correction of every load coefficient
-    #: fitted together over the window) or "line" (the step against a line, its variance
-    #: widened by how far the regressor moved: the earlier test, kept for comparison)
-    step_test: str = "joint"
-    #: the coefficient filter's own transient term (ohm, on the same |I - LP(I)|): larger
-    #: than the test's, since a filter told only the ADC's noise grows sure of what a
-    #: transient taught it, and a first hard launch then reads as a step seconds later
-    learn_transient_ohm: float = 2.0e-5
 
 
 @dataclass(frozen=True)
@@ -202,8 +185,6 @@ class MonitorShortDetector:
                  z_suspect: float = 3.0) -> None:
         if n_cells < 3:
             raise ValueError("a monitor needs at least three cells to compare")
-        if config is not None and config.step_test not in ("joint", "line"):
-            raise ValueError(f"unknown step_test {config.step_test!r} (joint or line)")
         self.cfg = cfg = config if config is not None else ShortDetectorConfig()
         self.n = n = int(n_cells)
         self.z_suspect = float(z_suspect)
@@ -221,10 +202,8 @@ class MonitorShortDetector:
         self._lp = np.zeros(2)
         self._lp_sens = np.zeros(2)
         self._i_fast = 0.0
-        self._posts = tuple(range(1, cfg.post_max + 1)) + tuple(
-            m for m in cfg.post_extra if m > cfg.post_max)
-        h = cfg.pre_window + max(self._posts)
-        self._trans2 = np.zeros(h)
+        self._trans2 = np.zeros(cfg.pre_window + cfg.post_max)
+        h = cfg.pre_window + cfg.post_max
         self._h = h
         self._d = np.zeros((h, n))
         self._phi = np.zeros((h, n, K_PHI))
@@ -321,45 +300,6 @@ class MonitorShortDetector:
         var = sigma2 * (1.0 / m + lev) + model2 + float(trans2[-m:].mean())
         return step, step / np.sqrt(var)
 
-    def _step_stat_joint(self, r: np.ndarray, phi: np.ndarray, t: np.ndarray, m: int,
-                         sigma2: np.ndarray, trans2: np.ndarray,
-                         min_pre: int) -> tuple[np.ndarray, np.ndarray]:
-        """The step of the last ``m`` rows fitted jointly with a line and a correction of
-        each load coefficient over the whole window (a generalised likelihood ratio): the
-        corrections have the prior P + model_floor, so a load-term error that the window's
-        current history shows is estimated and removed instead of widening the test, and
-        what a step shares with a current change is paid for in the step's variance.
-        Same arguments and returns as ``_step_stat``."""
-        cfg = self.cfg
-        h = r.shape[0]
-        w = h - m
-        if w < min_pre:
-            return np.zeros(self.n), np.zeros(self.n)
-        n = self.n
-        tc = t - float(t[:w].mean())
-        x = np.empty((n, h, 3 + K_PHI - 1))
-        x[:, :, 0] = 1.0
-        x[:, :, 1] = tc
-        x[:, :, 2] = 0.0
-        x[:, w:, 2] = 1.0
-        x[:, :, 3:] = phi[:, :, 1:].transpose(1, 0, 2)
-        wgt = 1.0 / (sigma2[:, None] + trans2[None, :])  # (cells, rows)
-        xw = x * wgt[:, :, None]
-        a = np.einsum("nhi,nhj->nij", xw, x)
-        b = np.einsum("nhi,hn->ni", xw, r)
-        # priors: intercept and step free, slope within slope_clip, corrections within the
-        # cell's own coefficient covariance plus the model's shape floor on the load terms
-        prior = self.P[:, 1:, 1:].copy()
-        fl = np.full(K_PHI - 1, cfg.model_floor_v**2)
-        fl[-1] = 0.0
-        prior += np.diag(fl)[None, :, :]
-        a[:, 3:, 3:] += np.linalg.inv(prior)
-        a[:, 1, 1] += 1.0 / cfg.slope_clip_v_per_s**2
-        a_inv = np.linalg.inv(a)
-        step = np.einsum("nj,nj->n", a_inv[:, 2, :], b)
-        var = a_inv[:, 2, 2]
-        return step, step / np.sqrt(var)
-
     @staticmethod
     def _follows_current(r: np.ndarray, t: np.ndarray, i_a: np.ndarray) -> bool:
         """Whether a candidate's window of residuals is a resistance moving (residual
@@ -434,7 +374,6 @@ class MonitorShortDetector:
         slew = jump / cfg.sample_period_s
         trans2 = ((cfg.transient_ohm * trans) ** 2 + (cfg.skew_ohm * timing) ** 2
                   + (cfg.skew_ohm * slew * max(timing_tol_s, 0.0)) ** 2)
-        learn_trans2 = trans2 + (cfg.learn_transient_ohm * trans) ** 2
         trans = max(trans, jump)
         # pass 1: raw reference; cells far off their model enter it with their model value
         total = vt.sum()
@@ -474,10 +413,10 @@ class MonitorShortDetector:
             rows = slice(k - c, k)
             ph, th = self._phi[rows], self._t[rows]
             rh = self._d[rows] - np.einsum("hnk,nk->hn", ph, self.theta)
-            stat = self._step_stat_joint if cfg.step_test == "joint" else self._step_stat
-            for m in (m for m in self._posts if m <= c - 1):
+            for m in range(1, min(cfg.post_max, c - 1) + 1):
                 sig2 = self._sigma2(self._bal[rows][-m:].any(axis=0))
-                step, z = stat(rh, ph, th, m, sig2, self._trans2[rows], min_pre=1)
+                step, z = self._step_stat(rh, ph, th, m, sig2, self._trans2[rows],
+                                          min_pre=1)
                 hit = (z < -cfg.z_threshold) & (step < -cfg.min_step_v)
                 cand |= hit
                 better = z < z_min
@@ -579,7 +518,7 @@ class MonitorShortDetector:
         self._r_prev = d
         self._trans_prev = trans
         # learning: a Kalman filter on each cell's coefficients
-        s = phi_p_phi + self._sigma2(bal) + learn_trans2
+        s = phi_p_phi + self._sigma2(bal)
         if learn.any():
             g = p_phi[learn] / s[learn, None]
             self.theta[learn] += g * r[learn][:, None]

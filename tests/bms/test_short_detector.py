@@ -8,12 +8,7 @@ import pytest
 
 from bench.bms_chain import ChainConfig, PackChain
 from firmware.bms.balancing import BalancingPolicy
-from firmware.bms.short_detector import (
-    METHOD_DRIFT,
-    METHOD_STEP,
-    MonitorShortDetector,
-    ShortDetectorConfig,
-)
+from firmware.bms.short_detector import METHOD_DRIFT, METHOD_STEP, MonitorShortDetector
 from firmware.bms.slot_current import CYCLE_NS, SLOT_NS, CurrentHistory
 
 
@@ -136,51 +131,3 @@ def test_balancing_never_bleeds_towards_a_suspect_cell() -> None:
     suspect[4] = True
     guarded = pol.select(v, 25.0, 0.0, exclude=suspect)
     assert not guarded[4] and not guarded[0] and guarded[8]  # only the real outlier
-
-
-#: the step test as it was before the joint fit: the step against a line, its variance
-#: widened by u^T (P + floor) u, an 8x larger transient term, a filter told the ADC noise only
-_LINE_TEST = ShortDetectorConfig(step_test="line", transient_ohm=2.0e-5, post_extra=(),
-                                 learn_transient_ohm=0.0)
-
-
-def _short_after_a_cut(seed: int, cfg: ShortDetectorConfig | None) -> list[tuple[int, float]]:
-    """Rest, a launch to 200 A held 15 s, a cut to 3 A; 1 ohm on cell 57 one second after
-    the cut (the RC branches are still relaxing: the load terms' shape fills the window)."""
-    ch = PackChain(seed, ChainConfig(), cfg, monitors=[57 // 12])
-    for i_a in [0.0] * 500 + list(np.linspace(0, 200, 30)) + [200.0] * 1500 + [3.0] * 100:
-        ch.step(float(i_a))
-    t0 = ch.k * 0.01
-    ch.pack.inject_internal_short(57, 1.0)
-    for _ in range(100):
-        ch.step(3.0)
-    return [(f.cell, f.t_s - t0) for f in ch.flags]
-
-
-@pytest.mark.parametrize("seed", [1, 5])
-def test_a_short_while_the_cells_relax_after_a_cut_is_found_by_the_joint_fit(seed: int) -> None:
-    """The joint fit removes the coefficient error the relaxation shows; the line test
-    charged it in full and stayed under threshold (z about -1 in the bench's coast case)."""
-    flags = _short_after_a_cut(seed, None)
-    assert [c for c, _ in flags] == [57]
-    assert flags[0][1] <= 1.0
-    assert _short_after_a_cut(seed, _LINE_TEST) == []
-
-
-def test_an_unknown_step_test_is_refused() -> None:
-    with pytest.raises(ValueError, match="step_test"):
-        MonitorShortDetector(12, ShortDetectorConfig(step_test="cusum"))
-
-
-def test_the_filter_is_not_made_sure_by_a_first_hard_launch() -> None:
-    """A cold boot, then 0 -> 200 A in 0.3 s: the coefficient filter must take the transient
-    as noise too. Told the ADC noise only, it grows sure of what the launch taught it and a
-    cell of this pack reads as a step about a second later."""
-    def flags(cfg: ShortDetectorConfig | None) -> int:
-        ch = PackChain(2, ChainConfig(), cfg)
-        for i_a in [0.0] * 500 + list(np.linspace(0, 200, 30)) + [200.0] * 1000:
-            ch.step(float(i_a))
-        return len(ch.flags)
-
-    assert flags(None) == 0
-    assert flags(ShortDetectorConfig(learn_transient_ohm=0.0)) > 0

@@ -4,14 +4,11 @@ pod brakes to a stop naming that cell.
 The draws are seeded (the test is deterministic) but nothing about them is chosen: times
 span the standstill, the launch ramp and the cruise of the nominal profile. 0.05 and
 0.5 ohm are held to 0.5 s. The 1 ohm draw falls on the first launch ramp 3 s after a cold
-boot, where the model does not know the cells' resistances yet: measured with the joint step
-test, z reaches -6.40 against -6.5 two seconds into the ramp; the filter then learns the
-undetected step as a lower resistance, and at the current cut the cell sits 9-14 mV under
-its model but with that resistance still uncertain to 4 mV per 100 A the test stays at
-z = -4.8. The earlier line test flagged this draw at the cut by chance of its window; the
-bench's cold starts are found more often with the joint test (``make bench-bms``,
-``icc.cold_start``). The miss is real and kept visible: a strict xfail, which fails the day
-the draw is found, so this docstring and docs/cell_faults.md get updated."""
+boot, where the model does not know the cells' resistances yet and the noise estimate is
+young: measured, the step test reaches z = -5.8 against -6.5 and the cell is flagged only
+at the current cut (6 s later). That miss is real and stays visible here: the draw only has
+to be found, named and stopped for before the run ends; the bench (``make bench-bms``)
+gives the rates per resistance and phase."""
 
 from __future__ import annotations
 
@@ -22,12 +19,8 @@ from harness.run import SimRun
 from harness.scenario import Scenario, load_scenario
 
 _rng = np.random.default_rng(20261220)
-_DRAWS = [(float(_rng.uniform(2.0, 10.0)), int(_rng.integers(0, 108)), r, bound)
-          for r, bound in ((0.05, 0.5), (0.5, 0.5), (1.0, 12.0))]
-CASES = [pytest.param(*d, marks=pytest.mark.xfail(
-    strict=True, reason="1 ohm on the first launch ramp after a cold boot: missed "
-    "(z -6.40 on the ramp, -4.8 at the cut; see the module docstring)")) if d[2] == 1.0
-    else d for d in _DRAWS]
+CASES = [(float(_rng.uniform(2.0, 10.0)), int(_rng.integers(0, 108)), r, bound)
+         for r, bound in ((0.05, 0.5), (0.5, 0.5), (1.0, 12.0))]
 
 
 @pytest.mark.slow
