@@ -312,9 +312,9 @@ def run_healthy(family: str, kind: str, seed: int, duration_s: float, noise_v: f
             parked_k = k
             cur[k:] = 0.0
         chain.step(float(cur[k]))
-        if len(chain.flags) > n_flags:
+        if len(chain.flags) > n_flags:  # several monitors can flag in one step
+            min_soc_at += [float(chain.pack.true_soc().min())] * (len(chain.flags) - n_flags)
             n_flags = len(chain.flags)
-            min_soc_at.append(float(chain.pack.true_soc().min()))
     labels = phase_labels(prof)
     if parked_k is not None:
         labels[parked_k:] = "rest"
